@@ -1,0 +1,25 @@
+"""basil-gp: evolve compact, readable rule-list policies (BASIL) with DEAP and MAP-Elites."""
+
+__version__ = "0.1.0"
+
+from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
+from .policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
+from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
+
+__all__ = [
+    "BasilError",
+    "ConfigError",
+    "Policy",
+    "PolicyFitness",
+    "PolicySyntaxError",
+    "PolicyTaskError",
+    "Predicate",
+    "Rule",
+    "TaskError",
+    "TaskSpec",
+    "check_policy_fits",
+    "complexity",
+    "get_task",
+    "n_rules",
+    "threshold_sets",
+]

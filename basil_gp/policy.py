@@ -1,0 +1,170 @@
+"""The data model: predicates, rules and rule-list policies.
+
+Nothing here knows about text, files or Gymnasium.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+import operator
+from dataclasses import dataclass
+from typing import Literal
+
+from deap import base
+
+Op = Literal["<", ">"]
+OPS: tuple[str, str] = ("<", ">")
+
+
+@dataclass(frozen=True, slots=True)
+class Predicate:
+    """A test ``s[dim] OP threshold`` on one state variable.
+
+    Example:
+        >>> p = Predicate(2, ">", -0.02)
+        >>> p.holds([0.0, 0.0, 0.1, 0.0])
+        True
+    """
+
+    dim: int
+    op: Op
+    threshold: float
+
+    def __post_init__(self) -> None:
+        if self.op not in OPS:
+            raise ValueError(f"op must be '<' or '>', got {self.op!r}")
+        if isinstance(self.dim, bool) or operator.index(self.dim) < 0:
+            raise ValueError(f"dim must be a non-negative int, got {self.dim!r}")
+        object.__setattr__(self, "dim", operator.index(self.dim))
+        object.__setattr__(self, "threshold", float(self.threshold))
+
+    def holds(self, state) -> bool:
+        """Whether the predicate is true on ``state`` (a sequence of numbers).
+
+        The comparison is exact: the state value (a float32 observation, say) is widened
+        to a Python float before it meets the threshold.
+        """
+        value = float(state[self.dim])
+        return value > self.threshold if self.op == ">" else value < self.threshold
+
+
+@dataclass(frozen=True, slots=True)
+class Rule:
+    """``if p1 and p2 and ... then action``; immutable and hashable.
+
+    Example:
+        >>> r = Rule((Predicate(0, ">", 0.3),), 2)
+        >>> r.fires([0.5, 0.0]), r.action
+        (True, 2)
+    """
+
+    predicates: tuple[Predicate, ...]
+    action: int
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "predicates", tuple(self.predicates))
+        if not self.predicates:
+            raise ValueError("a rule needs at least one predicate")
+        if isinstance(self.action, bool) or operator.index(self.action) < 0:
+            raise ValueError(f"action must be a non-negative int, got {self.action!r}")
+        object.__setattr__(self, "action", operator.index(self.action))
+
+    def fires(self, state) -> bool:
+        """Whether every predicate holds on ``state``."""
+        return all(p.holds(state) for p in self.predicates)
+
+
+class PolicyFitness(base.Fitness):
+    """Single-objective, maximised fitness (DEAP ``weights = (1.0,)``).
+
+    Defined at module level so policies pickle without ``deap.creator``.
+    """
+
+    weights = (1.0,)
+
+
+class Policy(list):
+    """An ordered list of :class:`Rule` plus a ``fallback`` action; first match wins.
+
+    A DEAP individual: it carries ``fitness`` (a :class:`PolicyFitness`) and, once
+    evaluated, ``mean_return`` (mean episode return) and ``behaviour`` (rollout
+    statistics, or ``None``). Equality is structural: rules, order and fallback.
+
+    Example:
+        >>> p = Policy([Rule((Predicate(2, ">", -0.02),), 1)], fallback=0)
+        >>> p.act([0.0, 0.0, 0.1, 0.0]), p.act([0.0, 0.0, -0.1, 0.0])
+        (1, 0)
+        >>> p.n_rules, p.complexity
+        (1, 1)
+    """
+
+    def __init__(self, rules: Iterable[Rule] = (), fallback: int = 0):
+        super().__init__(rules)
+        if isinstance(fallback, bool) or operator.index(fallback) < 0:
+            raise ValueError(f"fallback must be a non-negative int, got {fallback!r}")
+        self.fallback = operator.index(fallback)
+        self.fitness = PolicyFitness()
+        self.mean_return: float | None = None
+        self.behaviour = None
+
+    def act(self, state) -> int:
+        """The action the policy picks on ``state`` (the interpreted, reference path)."""
+        for rule in self:
+            if rule.fires(state):
+                return rule.action
+        return self.fallback
+
+    def firing_rule(self, state) -> int | None:
+        """0-based index of the rule that fires on ``state``, or ``None`` for the fallback."""
+        for i, rule in enumerate(self):
+            if rule.fires(state):
+                return i
+        return None
+
+    @property
+    def n_rules(self) -> int:
+        """Number of rules (the fallback is not a rule)."""
+        return len(self)
+
+    @property
+    def complexity(self) -> int:
+        """Total number of predicates, the paper's complexity."""
+        return complexity(self)
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Policy):
+            return NotImplemented
+        return self.fallback == other.fallback and list.__eq__(self, other)
+
+    def __ne__(self, other) -> bool:
+        eq = self.__eq__(other)
+        return eq if eq is NotImplemented else not eq
+
+    __hash__ = None  # mutable, like list
+
+    def key(self) -> tuple:
+        """A hashable structural key: equal policies have equal keys."""
+        return (tuple(self), self.fallback)
+
+    def __repr__(self) -> str:
+        return f"Policy({list.__repr__(self)}, fallback={self.fallback})"
+
+
+def complexity(policy: Policy) -> int:
+    """Total number of predicates over all rules.
+
+    Example:
+        >>> complexity(Policy([Rule((Predicate(0, "<", 1.0), Predicate(1, ">", 0.0)), 1)]))
+        2
+    """
+    return sum(len(rule.predicates) for rule in policy)
+
+
+def n_rules(policy: Policy) -> int:
+    """Number of rules of ``policy``.
+
+    Example:
+        >>> n_rules(Policy([Rule((Predicate(0, "<", 1.0),), 1)]))
+        1
+    """
+    return len(policy)
