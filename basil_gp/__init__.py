@@ -3,6 +3,7 @@
 __version__ = "0.1.0"
 
 from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
+from .language import format_number, parse, unparse
 from .policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
 from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 
@@ -19,7 +20,10 @@ __all__ = [
     "TaskSpec",
     "check_policy_fits",
     "complexity",
+    "format_number",
     "get_task",
     "n_rules",
+    "parse",
     "threshold_sets",
+    "unparse",
 ]

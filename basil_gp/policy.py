@@ -6,6 +6,7 @@ Nothing here knows about text, files or Gymnasium.
 from __future__ import annotations
 
 from collections.abc import Iterable
+import math
 import operator
 from dataclasses import dataclass
 from typing import Literal
@@ -37,6 +38,8 @@ class Predicate:
             raise ValueError(f"dim must be a non-negative int, got {self.dim!r}")
         object.__setattr__(self, "dim", operator.index(self.dim))
         object.__setattr__(self, "threshold", float(self.threshold))
+        if not math.isfinite(self.threshold):
+            raise ValueError(f"threshold must be a finite number, got {self.threshold!r}")
 
     def holds(self, state) -> bool:
         """Whether the predicate is true on ``state`` (a sequence of numbers).
