@@ -109,7 +109,9 @@ def unparse(policy: Policy, task: str | TaskSpec | None = None, names: bool = Fa
     lines = []
     for i, rule in enumerate(policy):
         keyword = "if" if i == 0 else "elif"
-        cond = " and ".join(f"{var(p.dim)} {p.op} {format_number(p.threshold)}" for p in rule.predicates)
+        cond = " and ".join(
+            f"{var(p.dim)} {p.op} {format_number(p.threshold)}" for p in rule.predicates
+        )
         lines.append(f"{keyword} {cond} then {act(rule.action)}")
     if not lines:
         raise ValueError("a policy needs at least one rule to be printed")

@@ -5,9 +5,9 @@ Nothing here knows about text, files or Gymnasium.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
 import math
 import operator
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Literal
 

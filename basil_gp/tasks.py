@@ -142,7 +142,7 @@ def get_task(task: str | TaskSpec) -> TaskSpec:
     return _spec_for(task)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _spec_for(task_id: str) -> TaskSpec:
     import gymnasium as gym
 
@@ -273,10 +273,11 @@ def check_policy_fits(policy, task: str | TaskSpec) -> None:
 
     Example:
         >>> from basil_gp.policy import Policy, Predicate, Rule
-        >>> check_policy_fits(Policy([Rule((Predicate(7, ">", 0.0),), 1)]), "CartPole-v1")
+        >>> bad = Policy([Rule((Predicate(7, ">", 0.0),), 1)])
+        >>> check_policy_fits(bad, "CartPole-v1")  # doctest: +ELLIPSIS
         Traceback (most recent call last):
         ...
-        basil_gp.errors.PolicyTaskError: rule 1 uses s[7], but CartPole-v1 has state variables s[0] to s[3]
+        basil_gp.errors.PolicyTaskError: rule 1 uses s[7], but CartPole-v1 has state ...
     """
     for problem in policy_task_problems(policy, task):
         raise PolicyTaskError(problem)
