@@ -2,12 +2,20 @@
 
 __version__ = "0.1.0"
 
+from . import algorithms
+from .archive import AddStatus, ArchiveStats, MapElites
 from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
 from .language import format_number, parse, unparse
 from .policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
 from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
+from .toolbox import make_toolbox
 
 __all__ = [
+    "AddStatus",
+    "ArchiveStats",
+    "MapElites",
+    "algorithms",
+    "make_toolbox",
     "BasilError",
     "ConfigError",
     "Policy",

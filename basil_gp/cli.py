@@ -91,14 +91,17 @@ def run_eval(args: argparse.Namespace) -> int:
         "std": float(np.std(returns)),
         "min": float(np.min(returns)),
         "max": float(np.max(returns)),
-        "solved": bool(spec.reward_threshold is not None and np.mean(returns) >= spec.reward_threshold),
+        "solved": bool(
+            spec.reward_threshold is not None and np.mean(returns) >= spec.reward_threshold
+        ),
     }
     if args.json:
         print(json.dumps(result))
         return 0
     threshold = spec.reward_threshold
     print(f"env       {result['env']}")
-    print(f"episodes  {result['episodes']} (reset seeds {args.seed} to {args.seed + args.episodes - 1})")
+    last = args.seed + args.episodes - 1
+    print(f"episodes  {result['episodes']} (reset seeds {args.seed} to {last})")
     print(f"mean      {result['mean']:.3f} ± {result['std']:.3f} (std)")
     print(f"min, max  {result['min']:.1f}, {result['max']:.1f}")
     mark = "yes" if result["solved"] else "no"

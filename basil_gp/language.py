@@ -197,9 +197,7 @@ class _ToPolicy(Transformer):
             where = f"{spec.id} has no action names" if spec else "without a task"
             hint = f"{where}, write actions as integers 0, 1, ...; with a task (--env) "
             hint += "documented names such as push_right work too"
-        raise _error(
-            self._text, token.line, token.column, f"unknown {kind} name '{token}'", hint
-        )
+        raise _error(self._text, token.line, token.column, f"unknown {kind} name '{token}'", hint)
 
 
 def _quote_list(names) -> str:
@@ -266,13 +264,9 @@ def _explain(text: str, exc: UnexpectedInput, spec: TaskSpec | None) -> PolicySy
             "a rule reads 'if COND then ACTION'; join predicates with 'and'",
         )
     if "NUMBER" in expected:
-        return _error(
-            text, line, column, f"expected a number, found {found}", "e.g. 's[0] > 0.5'"
-        )
+        return _error(text, line, column, f"expected a number, found {found}", "e.g. 's[0] > 0.5'")
     if "OP" in expected:
-        return _error(
-            text, line, column, f"expected '<' or '>', found {found}", _hint_ops()
-        )
+        return _error(text, line, column, f"expected '<' or '>', found {found}", _hint_ops())
     if expected & {"NAME", "INDEX", "S"}:
         if "S" in expected:
             return _error(

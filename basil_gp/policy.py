@@ -90,8 +90,9 @@ class Policy(list):
     """An ordered list of :class:`Rule` plus a ``fallback`` action; first match wins.
 
     A DEAP individual: it carries ``fitness`` (a :class:`PolicyFitness`) and, once
-    evaluated, ``mean_return`` (mean episode return) and ``behaviour`` (rollout
-    statistics, or ``None``). Equality is structural: rules, order and fallback.
+    evaluated, ``mean_return`` (mean episode return over ``n_episodes`` episodes) and
+    ``behaviour`` (mean of each state variable over the visited states, or ``None``).
+    Equality is structural: rules, order and fallback.
 
     Example:
         >>> p = Policy([Rule((Predicate(2, ">", -0.02),), 1)], fallback=0)
@@ -108,6 +109,7 @@ class Policy(list):
         self.fallback = operator.index(fallback)
         self.fitness = PolicyFitness()
         self.mean_return: float | None = None
+        self.n_episodes = 0
         self.behaviour = None
 
     def act(self, state) -> int:

@@ -1,0 +1,199 @@
+"""BASIL, the paper's Algorithm 1, written the way DEAP writes its algorithms.
+
+Copy :func:`basil` and change it: it only calls what the toolbox registers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from deap import tools
+
+from .archive import MapElites
+
+LOG_FIELDS = ("gen", "nevals", "archive", "best", "return", "rules", "predicates", "val")
+
+
+def basil(
+    population,
+    toolbox,
+    archive: MapElites,
+    ngen: int,
+    cxpb: float,
+    mutpb: float,
+    n_elites: int,
+    stats: tools.Statistics | None = None,
+    halloffame: tools.HallOfFame | None = None,
+    verbose: bool = True,
+    *,
+    target: float | None = None,
+    patience: int | None = None,
+    start_gen: int = 1,
+    logbook: tools.Logbook | None = None,
+    on_generation: Callable | None = None,
+):
+    """Evolve ``population`` into the quality-diversity ``archive`` (Algorithm 1).
+
+    Pseudo-code::
+
+        for g = start_gen .. ngen:
+            evaluate every π in P on generation g's episodes (one batched call);
+                fitness(π) = mean return − λ · predicates(π)
+            for π in P: Q[d(π)] ← π  if the cell is empty or π is strictly fitter
+            elites ← the top K of Q
+            stop if the best elite's mean on the validation episodes reaches the
+                target, or has not improved for `patience` generations
+            P' ← copies of the elites
+            while |P'| < N:
+                π1, π2 ← two elites drawn at random
+                child ← crossover(π1, π2) if rand < cxpb else a copy of π1 or π2
+                child ← mutate(child)     if rand < mutpb
+                P' ← P' + child
+            P ← P'
+        return Q, logbook
+
+    Elites carried into the next generation are evaluated again on fresh episodes, and
+    their new episodes are added to their old ones, so noise does not crown a lucky
+    policy. Validation episodes (500,000 + i) are disjoint from the search episodes.
+
+    Args:
+        population: the initial policies (e.g. ``toolbox.population(n=200)``).
+        toolbox: from :func:`basil_gp.make_toolbox` (or any toolbox with the same names).
+        archive: the :class:`MapElites` to fill (e.g. ``toolbox.archive()``).
+        ngen: the most generations.
+        cxpb: probability that a child is made by crossover.
+        mutpb: probability that a child is mutated.
+        n_elites: K, the elites kept and bred from each generation.
+        stats: DEAP statistics, compiled on the archive every generation.
+        halloffame: a DEAP hall of fame, updated from the archive.
+        verbose: print the logbook as it grows.
+        target: stop when the best elite's validation mean reaches it (default:
+            ``toolbox.target``, the task's best possible return where it has one).
+        patience: stop after this many generations without a better validation score.
+        start_gen: first generation (a resumed run passes the next one).
+        logbook: the logbook to extend (a resumed run passes its own).
+        on_generation: ``f(gen, population, archive, logbook)`` called at the end of
+            every generation with the next population (checkpoints, progress bars).
+
+    Returns:
+        ``(archive, logbook)``.
+
+    Example:
+        >>> from basil_gp import make_toolbox
+        >>> tb = make_toolbox("CartPole-v1", seed=1)
+        >>> archive, log = basil(tb.population(n=50), tb, tb.archive(), ngen=20, cxpb=0.5,
+        ...                      mutpb=0.5, n_elites=12, verbose=False)
+        >>> archive.best.mean_return > 100
+        True
+    """
+    target = toolbox.target if target is None else target
+    if logbook is None:
+        logbook = tools.Logbook()
+        logbook.header = LOG_FIELDS + (tuple(stats.fields) if stats else ())
+    validated: dict = {}
+    best_score, stale = _progress_so_far(logbook, toolbox.evaluator.lam)
+    size = len(population)
+
+    for gen in range(start_gen, ngen + 1):
+        # Evaluate the whole population in one batched call, then offer it to the archive.
+        nevals = toolbox.evaluate_population(population, gen)
+        archive.update(population)
+        if halloffame is not None:
+            halloffame.update(archive)
+        elites = toolbox.select_elites(archive, n_elites)
+
+        # Early stop on validation episodes, never on the search episodes.
+        best = archive.best
+        val = _validation_mean(toolbox, best, validated)
+        score = val - toolbox.evaluator.lam * best.complexity
+        if score > best_score:
+            best_score, stale = score, 0
+        else:
+            stale += 1
+        record = stats.compile(archive) if stats else {}
+        logbook.record(
+            gen=gen,
+            nevals=nevals,
+            archive=len(archive),
+            best=best.fitness.values[0],
+            rules=len(best),
+            predicates=best.complexity,
+            val=val,
+            **{"return": best.mean_return},
+            **record,
+        )
+        if verbose:
+            print(logbook.stream)
+
+        done = (target is not None and val >= target) or (
+            patience is not None and stale >= patience
+        )
+        if not done:
+            population = _breed(toolbox, elites, size, cxpb, mutpb)
+        if on_generation is not None:
+            on_generation(gen, population, archive, logbook)
+        if done:
+            break
+    return archive, logbook
+
+
+def _breed(toolbox, elites, size: int, cxpb: float, mutpb: float):
+    """P' ← elites, then children of random elite pairs until |P'| = N."""
+    rng = toolbox.rng
+    offspring = [toolbox.clone(e) for e in elites]
+    while len(offspring) < size:
+        parent1, parent2 = rng.choice(elites), rng.choice(elites)
+        if rng.random() < cxpb:
+            child, _ = toolbox.mate(toolbox.clone(parent1), toolbox.clone(parent2))
+        else:
+            child = toolbox.clone(rng.choice((parent1, parent2)))
+        if rng.random() < mutpb:
+            (child,) = toolbox.mutate(child)
+        del child.fitness.values
+        offspring.append(child)
+    return offspring
+
+
+def _validation_mean(toolbox, policy, cache: dict) -> float:
+    key = policy.key()
+    if key not in cache:
+        cache[key] = float(toolbox.validate([policy])[0])
+    return cache[key]
+
+
+def _progress_so_far(logbook, lam: float) -> tuple[float, int]:
+    """Best validation score and generations since it improved, from a logbook."""
+    best, stale = -math.inf, 0
+    for rec in logbook:
+        score = rec["val"] - lam * rec["predicates"]
+        if score > best:
+            best, stale = score, 0
+        else:
+            stale += 1
+    return best, stale
+
+
+def select_final(archive: MapElites, toolbox, k: int = 10, episodes: int | None = None):
+    """The policy to report: of the ``k`` fittest elites, the best on validation episodes
+    (validation mean − λ · predicates). It gets a ``validation`` attribute.
+
+    Example:
+        >>> from basil_gp import make_toolbox, parse
+        >>> tb = make_toolbox("CartPole-v1", seed=0)
+        >>> archive = tb.archive()
+        >>> pop = [parse("if s[3] > 0 then 1 else 0"), parse("if s[2] > 0 then 1 else 0")]
+        >>> tb.evaluate_population(pop, 1)
+        2
+        >>> _ = archive.update(pop)
+        >>> select_final(archive, tb).validation > 100
+        True
+    """
+    candidates = archive.top(k)
+    means = toolbox.validate(candidates, episodes=episodes)
+    lam = toolbox.evaluator.lam
+    scores = [m - lam * c.complexity for m, c in zip(means, candidates)]
+    best_index = max(range(len(candidates)), key=lambda i: (scores[i], -i))
+    chosen = toolbox.clone(candidates[best_index])
+    chosen.validation = float(means[best_index])
+    return chosen

@@ -1,0 +1,135 @@
+"""Fitness of a population: one batched rollout per chunk, through any ``map``.
+
+Fitness = mean return − λ · number of predicates. Episode seeds belong to episodes,
+never to workers, so the result does not depend on how the work is split.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .policy import Policy
+
+SEARCH_SEED_LIMIT = 500_000
+VALIDATION_SEED = 500_000
+TEST_SEED = 1_000_000
+
+
+def search_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
+    """The reset seeds of generation ``generation``'s search episodes (all below 500,000).
+
+    They depend only on the run's seed and the generation, so a resumed run or a run
+    on any number of workers uses the same episodes.
+
+    Example:
+        >>> a = search_seeds(0, 1, 5)
+        >>> bool((a == search_seeds(0, 1, 5)).all()), bool((a < 500_000).all()), len(set(a))
+        (True, True, 5)
+    """
+    rng = np.random.default_rng([int(seed), int(generation), 0xBA51])
+    return rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
+
+
+def validation_seeds(episodes: int) -> np.ndarray:
+    """Seeds of the validation episodes: 500,000 + i."""
+    return VALIDATION_SEED + np.arange(episodes)
+
+
+def test_seeds(episodes: int = 1000) -> np.ndarray:
+    """Seeds of the reported held-out test episodes: 1,000,000 + i."""
+    return TEST_SEED + np.arange(episodes)
+
+
+test_seeds.__test__ = False  # not a pytest test
+
+
+def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
+    """Evaluate one chunk: ``(task, policies, seeds, behaviour, max_batch)``.
+
+    Returns the returns ``[P, E]`` and, when asked for, the mean of each state variable
+    over every visited state ``[P, D]``. A module-level function, so it pickles.
+    """
+    from .engine import evaluate
+
+    task, policies, seeds, behaviour, max_batch = job
+    if not behaviour:
+        return evaluate(policies, task, seeds=seeds, max_batch=max_batch), None
+    details = evaluate(policies, task, seeds=seeds, max_batch=max_batch, details=True)
+    weights = details.lengths[:, :, None]
+    visited = np.maximum(details.lengths.sum(axis=1), 1)[:, None]
+    return details.returns, (details.state_mean * weights).sum(axis=1) / visited
+
+
+@dataclass(frozen=True)
+class Evaluator:
+    """Sets the fitness of policies from batched rollouts.
+
+    Attributes:
+        task: the task id.
+        lam: λ, the penalty per predicate.
+        behaviour: also record each policy's mean visited state (for descriptors).
+        chunk_size: policies per batched rollout (0: the whole population at once).
+        max_batch: most simultaneous environments inside one rollout.
+    """
+
+    task: str
+    lam: float = 1.0
+    behaviour: bool = False
+    chunk_size: int = 0
+    max_batch: int | None = None
+
+    def fitness(self, mean_return: float, policy: Policy) -> float:
+        """Mean return − λ · predicates."""
+        return float(mean_return) - self.lam * policy.complexity
+
+    def returns(self, policies: Sequence[Policy], seeds, map: Callable = map):
+        """Returns ``[P, E]`` and behaviours (or ``None``), chunked through ``map``."""
+        plain = [Policy(p, p.fallback) for p in policies]  # no fitness travels to workers
+        size = self.chunk_size or max(len(plain), 1)
+        seeds = np.asarray(seeds, dtype=np.int64)
+        jobs = [
+            (self.task, plain[i : i + size], seeds, self.behaviour, self.max_batch)
+            for i in range(0, len(plain), size)
+        ]
+        results = list(map(rollout_chunk, jobs))
+        if not results:
+            return np.zeros((0, len(seeds))), None
+        returns = np.concatenate([r for r, _ in results], axis=0)
+        behaviour = np.concatenate([b for _, b in results]) if self.behaviour else None
+        return returns, behaviour
+
+    def __call__(
+        self, population: Sequence[Policy], seeds, *, map: Callable = map, merge: bool = True
+    ) -> int:
+        """Evaluate ``population`` on ``seeds`` in place; returns how many were evaluated.
+
+        With ``merge``, a policy that already has a valid fitness (an elite carried over)
+        adds the new episodes to its old ones, so its estimate sharpens every generation.
+        """
+        if not population:
+            return 0
+        returns, behaviour = self.returns(population, seeds, map=map)
+        for i, policy in enumerate(population):
+            n_new = returns.shape[1]
+            total = float(returns[i].sum())
+            new_behaviour = behaviour[i] if behaviour is not None else None
+            if merge and policy.fitness.valid and policy.n_episodes > 0:
+                n_old = policy.n_episodes
+                total += policy.mean_return * n_old
+                if new_behaviour is not None and policy.behaviour is not None:
+                    new_behaviour = np.asarray(policy.behaviour) * n_old + new_behaviour * n_new
+                    new_behaviour = new_behaviour / (n_old + n_new)
+                n_new += n_old
+            policy.n_episodes = n_new
+            policy.mean_return = total / n_new
+            policy.behaviour = None if new_behaviour is None else tuple(map_float(new_behaviour))
+            policy.fitness.values = (self.fitness(policy.mean_return, policy),)
+        return len(population)
+
+
+def map_float(values) -> list[float]:
+    """Plain Python floats (so policies pickle and print cleanly)."""
+    return [float(v) for v in values]

@@ -1,0 +1,270 @@
+"""``make_toolbox``: a ``deap.base.Toolbox`` with everything BASIL needs registered."""
+
+from __future__ import annotations
+
+import builtins
+import random
+from collections.abc import Callable, Iterable, Sequence
+
+import numpy as np
+from deap import base, tools
+
+from .archive import MapElites
+from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
+from .errors import ConfigError
+from .evaluation import Evaluator, search_seeds, validation_seeds
+from .language import parse
+from .operators import DEFAULT_WEIGHTS, MUTATIONS, SearchSpace, crossover, mutate, random_policy
+from .policy import Policy
+from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
+
+# Per-task defaults that make ``basil evolve ENV`` reach the benchmark targets; any of
+# them can be overridden by a keyword of make_toolbox.
+TASK_DEFAULTS: dict[str, dict] = {
+    "CartPole-v1": dict(max_rules=2, lam=1.0),
+    "MountainCar-v0": dict(max_rules=3, lam=0.5),
+    "Acrobot-v1": dict(max_rules=5, lam=0.25),
+}
+BASE_DEFAULTS = dict(
+    n_rules=None,
+    max_rules=5,
+    max_predicates=2,
+    init_rules=None,
+    lam=1.0,
+    episodes=5,
+    validation_episodes=100,
+    descriptor="structure",
+    bins=None,
+    n_thresholds=21,
+    thresholds=None,
+    mutation_weights=None,
+    tournsize=3,
+    chunk_size=0,
+    max_batch=None,
+    target=None,
+)
+
+
+def task_defaults(task: str | TaskSpec) -> dict:
+    """The default configuration for ``task`` (base defaults plus the task's own)."""
+    spec = get_task(task)
+    return {**BASE_DEFAULTS, **TASK_DEFAULTS.get(spec.id, {})}
+
+
+def sel_tournament(individuals: Sequence[Policy], k: int, rng: random.Random, tournsize: int = 3):
+    """DEAP's tournament selection, drawing from ``rng`` instead of the global ``random``."""
+    chosen = []
+    for _ in range(k):
+        aspirants = [rng.choice(individuals) for _ in range(tournsize)]
+        chosen.append(max(aspirants, key=lambda ind: ind.fitness))
+    return chosen
+
+
+def make_toolbox(
+    task: str | TaskSpec, *, seed: int | None = None, map: Callable | None = None, **config
+) -> base.Toolbox:
+    """A DEAP toolbox for evolving rule-list policies on ``task``.
+
+    Registered: ``individual``, ``population``, ``evaluate`` (one individual, DEAP style,
+    on fixed search episodes), ``evaluate_population`` (the whole population in one
+    batched call, on generation ``g``'s fresh episodes), ``validate``, ``mate``,
+    ``mutate``, ``select``, ``select_elites``, ``map`` and ``archive`` (a new
+    :class:`MapElites` for the task). Also set: ``rng`` (the one ``random.Random`` every
+    operator draws from), ``space``, ``spec``, ``config`` and ``target``.
+
+    Args:
+        task: a Gymnasium id or a :class:`TaskSpec`.
+        seed: the run's seed; the same seed gives the same run, bit for bit.
+        map: a ``map``-like callable for evaluation chunks (default: the builtin).
+        **config: any key of :data:`BASE_DEFAULTS` (``n_rules``, ``max_rules``, ``lam``,
+            ``episodes``, ``descriptor`` ("structure", "behaviour" or a callable), ...).
+
+    Example:
+        >>> tb = make_toolbox("CartPole-v1", seed=0)
+        >>> pop = tb.population(n=10)
+        >>> tb.evaluate_population(pop, 1)
+        10
+        >>> archive = tb.archive()
+        >>> archive.update(pop) > 0
+        True
+    """
+    spec = get_task(task)
+    unknown = set(config) - set(BASE_DEFAULTS)
+    if unknown:
+        raise ConfigError(
+            f"unknown setting(s) {', '.join(sorted(unknown))}; "
+            f"allowed: {', '.join(sorted(BASE_DEFAULTS))}"
+        )
+    cfg = {**task_defaults(spec), **{k: v for k, v in config.items() if v is not None}}
+    seed = 0 if seed is None else int(seed)
+    _check_config(cfg)
+
+    thresholds = cfg["thresholds"] or threshold_sets(spec, n=cfg["n_thresholds"], seed=seed)
+    if len(thresholds) != spec.obs_dim:
+        raise ConfigError(f"thresholds has {len(thresholds)} sets; {spec.id} has {spec.obs_dim}")
+    space = SearchSpace(
+        thresholds=tuple(tuple(t) for t in thresholds),
+        n_actions=spec.n_actions,
+        n_rules=cfg["n_rules"],
+        max_rules=cfg["max_rules"],
+        max_predicates=cfg["max_predicates"],
+        init_rules=cfg["init_rules"],
+    )
+    descriptor, bins, ranges = _descriptor(spec, space, cfg)
+    evaluator = Evaluator(
+        task=spec.id,
+        lam=float(cfg["lam"]),
+        behaviour=bool(getattr(descriptor, "needs_behaviour", False)),
+        chunk_size=int(cfg["chunk_size"]),
+        max_batch=cfg["max_batch"],
+    )
+    rng = random.Random(seed)
+    weights = {**DEFAULT_WEIGHTS, **(cfg["mutation_weights"] or {})}
+
+    tb = base.Toolbox()
+    tb.rng, tb.space, tb.spec, tb.seed, tb.evaluator = rng, space, spec, seed, evaluator
+    tb.config = {**cfg, "thresholds": None, "seed": seed}
+    tb.target = cfg["target"] if cfg["target"] is not None else spec.max_return
+    tb.register("map", map if map is not None else builtins.map)
+    tb.register("individual", random_policy, rng, space)
+    tb.register("population", tools.initRepeat, list, tb.individual)
+    tb.register(
+        "evaluate", _evaluate_one, evaluator=evaluator, seeds=search_seeds(seed, 0, cfg["episodes"])
+    )
+    tb.register("evaluate_population", _evaluate_generation, toolbox=tb)
+    tb.register("validate", _validate, toolbox=tb)
+    tb.register("mate", crossover, rng=rng, space=space)
+    tb.register("mutate", mutate, rng=rng, space=space, weights=weights)
+    tb.register("select", sel_tournament, rng=rng, tournsize=cfg["tournsize"])
+    tb.register("select_elites", _select_elites)
+    tb.register(
+        "archive",
+        MapElites,
+        descriptor=descriptor,
+        bins=bins,
+        ranges=ranges,
+        labels=getattr(descriptor, "labels", None),
+        qd_offset=_qd_offset(spec),
+        seed=seed,
+    )
+    tb.register("seed_population", _seed_population, toolbox=tb)
+    return tb
+
+
+def _check_config(cfg: dict) -> None:
+    def positive_int(key, minimum=1):
+        value = cfg[key]
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or value < minimum
+        ):
+            raise ConfigError(f"{key} must be an integer >= {minimum}, got {value!r}")
+
+    for key in (
+        "max_rules",
+        "max_predicates",
+        "episodes",
+        "validation_episodes",
+        "n_thresholds",
+        "tournsize",
+    ):
+        positive_int(key)
+    for key in ("n_rules", "init_rules", "max_batch"):
+        positive_int(key)
+    positive_int("chunk_size", 0)
+    if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
+        raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
+    weights = cfg["mutation_weights"] or {}
+    bad = set(weights) - set(MUTATIONS)
+    if bad:
+        raise ConfigError(
+            f"unknown mutation(s) {', '.join(sorted(bad))}; allowed: {', '.join(MUTATIONS)}"
+        )
+    if not (
+        isinstance(cfg["descriptor"], str)
+        and cfg["descriptor"] in ("structure", "behaviour")
+        or callable(cfg["descriptor"])
+    ):
+        raise ConfigError(
+            f"descriptor must be 'structure' or 'behaviour' (or a callable), "
+            f"got {cfg['descriptor']!r}"
+        )
+
+
+def _descriptor(spec: TaskSpec, space: SearchSpace, cfg: dict):
+    kind = cfg["descriptor"]
+    if callable(kind):
+        bins = cfg["bins"]
+        if bins is None or not hasattr(kind, "ranges"):
+            raise ConfigError("a custom descriptor needs bins=... and a .ranges attribute")
+        return kind, tuple(bins), tuple(kind.ranges)
+    if kind == "behaviour":
+        dims = BEHAVIOUR_DIMS.get(spec.id, tuple(range(min(2, spec.obs_dim))))
+        labels = tuple(spec.variable_name(d) for d in dims)
+        ranges = tuple(_span(space.thresholds[d]) for d in dims)
+        bins = tuple(cfg["bins"] or (10,) * len(dims))
+        return BehaviourDescriptor(dims=dims, labels=labels), bins, ranges
+    top = max(abs(t) for values in space.thresholds for t in values) or 1.0
+    rule_bins = space.max_rules
+    bins = tuple(cfg["bins"] or (rule_bins, 10))
+    ranges = ((0.5, space.max_rules + 0.5), (0.0, top))
+    return StructureDescriptor(), bins, ranges
+
+
+def _span(values: Sequence[float]) -> tuple[float, float]:
+    lo, hi = min(values), max(values)
+    return (lo, hi) if hi > lo else (lo - 1.0, hi + 1.0)
+
+
+def _qd_offset(spec: TaskSpec) -> float:
+    """The lowest return of the task where known (so QD scores are positive)."""
+    if spec.id in ("MountainCar-v0", "Acrobot-v1"):
+        return -float(spec.max_episode_steps)
+    return 0.0
+
+
+def _evaluate_one(individual: Policy, *, evaluator: Evaluator, seeds) -> tuple[float]:
+    evaluator([individual], seeds, merge=False)
+    return individual.fitness.values
+
+
+def _evaluate_generation(population: Sequence[Policy], generation: int, *, toolbox) -> int:
+    seeds = search_seeds(toolbox.seed, generation, toolbox.config["episodes"])
+    return toolbox.evaluator(population, seeds, map=toolbox.map)
+
+
+def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = None) -> np.ndarray:
+    """Mean return of each policy over the validation episodes (500,000 + i)."""
+    seeds = validation_seeds(episodes or toolbox.config["validation_episodes"])
+    returns, _ = toolbox.evaluator.returns(policies, seeds, map=toolbox.map)
+    return returns.mean(axis=1)
+
+
+def _select_elites(archive: MapElites, k: int) -> list[Policy]:
+    return archive.top(k)
+
+
+def _seed_population(
+    seeds: Iterable[Policy | str], n: int, *, toolbox, mutants: float = 0.5
+) -> list[Policy]:
+    """A population of ``n``: the hand-written ``seeds`` (text or policies), mutants of
+    them for a ``mutants`` share, random policies for the rest."""
+    spec, space, rng = toolbox.spec, toolbox.space, toolbox.rng
+    originals = []
+    for item in seeds:
+        policy = parse(item, task=spec) if isinstance(item, str) else Policy(item, item.fallback)
+        check_policy_fits(policy, spec)
+        if not space.admits(policy):
+            raise ConfigError(
+                f"seed policy with {len(policy)} rules does not fit the search space "
+                f"({space.min_rules}..{space.max_rules} rules, at most "
+                f"{space.max_predicates} predicates per rule)"
+            )
+        originals.append(policy)
+    population = [toolbox.clone(p) for p in originals[:n]]
+    n_mutants = int(round(mutants * n)) if originals else 0
+    while len(population) < min(n, len(originals) + n_mutants):
+        (child,) = toolbox.mutate(toolbox.clone(rng.choice(originals)))
+        population.append(child)
+    while len(population) < n:
+        population.append(toolbox.individual())
+    return population
