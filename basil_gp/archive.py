@@ -91,9 +91,9 @@ class MapElites:
         self.descriptor = descriptor
         self.bins = tuple(int(b) for b in bins)
         self.ranges = tuple((float(lo), float(hi)) for lo, hi in ranges)
-        self.labels = (
-            tuple(labels) if labels is not None else tuple(f"d{i}" for i in range(len(self.bins)))
-        )
+        if labels is None:
+            labels = getattr(descriptor, "labels", None) or [f"d{i}" for i in range(len(bins))]
+        self.labels = tuple(labels)
         self.qd_offset = float(qd_offset)
         self._rng = random.Random(seed)
         self._elites: dict[Cell, Policy] = {}
@@ -106,8 +106,12 @@ class MapElites:
         """The elites, best first (ties broken by cell, so the order is deterministic)."""
         return iter(self.top(len(self._elites)))
 
-    def __getitem__(self, cell: Cell) -> Policy:
-        return self._elites[tuple(cell)]
+    def __getitem__(self, key: int | Cell) -> Policy:
+        """``archive[i]``: the i-th best elite (as DEAP's tools expect of a population);
+        ``archive[cell]``: the elite of a grid cell."""
+        if isinstance(key, int):
+            return self.top(len(self._elites))[key]
+        return self._elites[tuple(key)]
 
     def __contains__(self, cell) -> bool:
         return tuple(cell) in self._elites

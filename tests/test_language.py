@@ -17,9 +17,7 @@ thresholds = st.one_of(
     st.sampled_from(AWKWARD),
     st.floats(allow_nan=False, allow_infinity=False),
 )
-predicates = st.builds(
-    Predicate, st.integers(0, 12), st.sampled_from(["<", ">"]), thresholds
-)
+predicates = st.builds(Predicate, st.integers(0, 12), st.sampled_from(["<", ">"]), thresholds)
 rules = st.builds(Rule, st.lists(predicates, min_size=1, max_size=4).map(tuple), st.integers(0, 5))
 policies = st.builds(Policy, st.lists(rules, min_size=1, max_size=6), st.integers(0, 5))
 
@@ -44,8 +42,10 @@ def test_one_line_form_parses_to_the_same_policy(policy):
 @given(policies)
 def test_named_round_trip(policy):
     fitted = Policy(
-        [Rule(tuple(Predicate(p.dim % 4, p.op, p.threshold) for p in r.predicates), r.action % 2)
-         for r in policy],
+        [
+            Rule(tuple(Predicate(p.dim % 4, p.op, p.threshold) for p in r.predicates), r.action % 2)
+            for r in policy
+        ],
         fallback=policy.fallback % 2,
     )
     text = bg.unparse(fitted, "CartPole-v1", names=True)
@@ -163,12 +163,40 @@ def test_errors_are_value_errors_under_one_root():
     assert (err.line, err.column) == (1, 2)
 
 
-_FRAGMENTS = ["if", "elif", "else", "then", "and", "s[0]", "s[", "]", ">", "<", ">=", "==",
-              "1", "-0.5", "1e5", "#", "\n", " ", "pole_angle", "x", "(", "inf", "nan", "s"]
+_FRAGMENTS = [
+    "if",
+    "elif",
+    "else",
+    "then",
+    "and",
+    "s[0]",
+    "s[",
+    "]",
+    ">",
+    "<",
+    ">=",
+    "==",
+    "1",
+    "-0.5",
+    "1e5",
+    "#",
+    "\n",
+    " ",
+    "pole_angle",
+    "x",
+    "(",
+    "inf",
+    "nan",
+    "s",
+]
 
 
 @settings(deadline=None, max_examples=400, suppress_health_check=[HealthCheck.too_slow])
-@given(st.one_of(st.text(max_size=60), st.lists(st.sampled_from(_FRAGMENTS), max_size=14).map(" ".join)))
+@given(
+    st.one_of(
+        st.text(max_size=60), st.lists(st.sampled_from(_FRAGMENTS), max_size=14).map(" ".join)
+    )
+)
 def test_arbitrary_text_raises_only_syntax_errors(text):
     try:
         bg.parse(text)
