@@ -1,0 +1,401 @@
+"""Check a policy and make it smaller: round trip, fit to a task, lints, ``simplify``.
+
+Each rule's condition is read as a box: per state variable it names, an open interval
+``(lower, upper)`` (``-inf`` / ``inf`` where the rule sets no bound). A state is in the box
+when every variable the rule names is a number (not NaN) inside its interval; variables
+the rule does not name may be anything, NaN included. This is exactly ``Rule.fires``,
+infinities and NaN included, so every lint below is exact and conservative: it is
+reported only when it holds on every state, and ``simplify`` removes only what the lints
+report.
+
+The lints, by ``kind``:
+
+- ``duplicate-predicate``: a predicate equal to an earlier one in the same rule.
+- ``implied-predicate``: a predicate implied by a stronger one in the same rule
+  (``s[0] > 0.3`` next to ``s[0] > 0.5``).
+- ``never-holds``: a condition that is empty over the reals (lower >= upper).
+- ``shadowed-rule``: a rule whose box lies inside an earlier rule's box, so the earlier
+  rule always fires first.
+- ``repeats-fallback``: a trailing rule that picks the fallback's action anyway.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .errors import PolicySyntaxError, PolicyTaskError
+from .language import format_number, parse, unparse
+from .policy import Policy, Predicate, Rule
+from .tasks import TaskSpec, get_task, policy_task_problems
+
+__all__ = ["KINDS", "Lint", "VerifyReport", "lints", "simplify", "verify"]
+
+KINDS: tuple[str, ...] = (
+    "duplicate-predicate",
+    "implied-predicate",
+    "never-holds",
+    "shadowed-rule",
+    "repeats-fallback",
+)
+"""Every lint kind, in the order a rule's lints are listed."""
+
+Box = dict[int, tuple[float, float]]
+
+
+@dataclass(frozen=True, slots=True)
+class Lint:
+    """One finding of :func:`verify`: something ``simplify`` can remove.
+
+    Attributes:
+        rule: 1-based number of the rule.
+        kind: a stable identifier, one of :data:`KINDS`.
+        message: what was found, in words.
+        predicate: 1-based position of the predicate in the rule for the predicate
+            lints (``duplicate-predicate``, ``implied-predicate``), else ``None``
+            (the whole rule can go).
+
+    Example:
+        >>> print(Lint(2, "duplicate-predicate", "duplicate predicate s[5] > 0.0", 3))
+        rule 2: duplicate predicate s[5] > 0.0 (warning)
+    """
+
+    rule: int
+    kind: str
+    message: str
+    predicate: int | None = None
+
+    def __str__(self) -> str:
+        return f"rule {self.rule}: {self.message} (warning)"
+
+
+@dataclass
+class VerifyReport:
+    """What :func:`verify` found; ``format()`` (or ``str``) is what ``basil verify`` prints.
+
+    Attributes:
+        valid: the text parsed, the policy prints and parses back to itself, the printed
+            text is a fixed point, and (with a task) every dimension and action exists.
+        errors: why it is not valid, in words (a syntax error with line, column and caret).
+        lints: warnings: what :func:`simplify` would remove; they do not make it invalid.
+        text: the canonical text of the policy, or ``None`` when there is none.
+        policy: the policy checked, or ``None`` when the text did not parse.
+        task: the task id checked against, or ``None``.
+        checks: each check run, in order, with whether it passed.
+
+    Example:
+        >>> print(verify("if s[0] > 0.5 then 1 else 0", task="CartPole-v1"))
+        syntax: ok
+        round trip: ok
+        fixed point: ok
+        task CartPole-v1: ok
+        valid: 0 errors, 0 warnings
+    """
+
+    valid: bool
+    errors: list[str] = field(default_factory=list)
+    lints: list[Lint] = field(default_factory=list)
+    text: str | None = None
+    policy: Policy | None = None
+    task: str | None = None
+    checks: list[tuple[str, bool]] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """Same as ``valid``: no errors (lints are warnings and do not count)."""
+        return self.valid
+
+    @property
+    def clean(self) -> bool:
+        """Valid and without a single lint."""
+        return self.valid and not self.lints
+
+    def format(self) -> str:
+        """One line per check, then each error, each lint, and a summary line."""
+        lines = [f"{name}: {'ok' if passed else 'failed'}" for name, passed in self.checks]
+        lines += [f"error: {error}" for error in self.errors]
+        lines += [str(lint) for lint in self.lints]
+        verdict = "valid" if self.valid else "invalid"
+        lines.append(
+            f"{verdict}: {_count(len(self.errors), 'error')}, "
+            f"{_count(len(self.lints), 'warning')}"
+        )
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.format()
+
+
+def verify(text_or_policy: str | Policy, task: str | TaskSpec | None = None) -> VerifyReport:
+    """Check a policy: syntax, round trip, fixed point, fit to ``task``, and lints.
+
+    Problems with the policy (a syntax error included) are reported, never raised.
+
+    Args:
+        text_or_policy: policy text (names resolved with ``task``) or a :class:`Policy`.
+        task: a task id or spec to check dimensions and actions against.
+
+    Raises:
+        TaskError: ``task`` is not a task basil-gp knows.
+        TypeError: neither text nor a policy.
+
+    Example:
+        >>> report = verify("if s[0] > 0.3 and s[0] > 0.5 then 1 else 0")
+        >>> report.valid, [lint.kind for lint in report.lints]
+        (True, ['implied-predicate'])
+        >>> print(report.lints[0])
+        rule 1: predicate s[0] > 0.3 is implied by s[0] > 0.5 (warning)
+        >>> bad = verify("if s[0] > 0.5 1 else 0")
+        >>> bad.valid, bad.errors[0].splitlines()[0]
+        (False, "line 1, column 15: missing 'then' before '1'")
+    """
+    spec = get_task(task) if task is not None else None
+    report = VerifyReport(valid=True, task=spec.id if spec is not None else None)
+    if isinstance(text_or_policy, str):
+        policy = _parse_for_report(text_or_policy, spec, report)
+        if policy is None:
+            report.valid = False
+            return report
+    elif isinstance(text_or_policy, Policy):
+        policy = text_or_policy
+    else:
+        raise TypeError(
+            f"verify takes policy text or a Policy, got {type(text_or_policy).__name__}"
+        )
+    report.policy = policy
+    _check_round_trip(policy, report)
+    if spec is not None:
+        problems = policy_task_problems(policy, spec)
+        report.checks.append((f"task {spec.id}", not problems))
+        report.errors += problems
+    report.lints = lints(policy)
+    report.valid = not report.errors
+    return report
+
+
+def simplify(policy: Policy) -> Policy:
+    """An equivalent policy without what :func:`verify` lints: same action on every state.
+
+    Removes duplicated and implied predicates, rules that never hold, rules an earlier
+    rule shadows, and trailing rules that repeat the fallback. A policy keeps at least
+    one rule: if every rule could go, the first rule that can fire and repeats the
+    fallback stays (it picks the fallback either way; it is not linted); if no rule can
+    fire at all, the first rule stays (it never fires) and keeps its ``never-holds``
+    lint. The result is a new policy (no fitness); ``policy`` is not changed.
+
+    Example:
+        >>> p = parse("if s[0] > 0.3 and s[0] > 0.5 then 1\\nelif s[0] > 0.7 then 2\\nelse 0")
+        >>> print(unparse(simplify(p)), end="")
+        if s[0] > 0.5 then 1
+        else 0
+    """
+    found = lints(policy)
+    drop_rules = {lint.rule for lint in found if lint.predicate is None}
+    drop_predicates = {(lint.rule, lint.predicate) for lint in found if lint.predicate}
+    if policy and len(drop_rules) == len(policy):
+        drop_rules.discard(1)  # every rule never holds: keep one, it never fires
+    rules = [
+        Rule(
+            tuple(
+                pred
+                for k, pred in enumerate(rule.predicates, start=1)
+                if (number, k) not in drop_predicates
+            ),
+            rule.action,
+        )
+        for number, rule in enumerate(policy, start=1)
+        if number not in drop_rules
+    ]
+    return Policy(rules, fallback=policy.fallback)
+
+
+def lints(policy: Policy) -> list[Lint]:
+    """Every lint of ``policy``, by rule, predicate lints first (see the module notes).
+
+    Example:
+        >>> [str(x) for x in lints(parse("if s[1] > 0 then 2 elif s[1] > 1 then 0 else 1"))]
+        ['rule 2: never fires: rule 1 comes first and holds wherever rule 2 does (warning)']
+    """
+    boxes = [_box(rule) for rule in policy]
+    found: list[Lint] = []
+    dead: set[int] = set()
+    for i, rule in enumerate(policy):
+        number = i + 1
+        found += _predicate_lints(rule, number)
+        pair = _contradiction(rule)
+        if pair is not None:
+            low, high = pair
+            found.append(
+                Lint(
+                    number,
+                    "never-holds",
+                    f"never holds: {_text(low)} and {_text(high)} cannot both be true",
+                )
+            )
+            dead.add(i)
+            continue
+        earlier = next((j for j in range(i) if _inside(boxes[i], boxes[j])), None)
+        if earlier is not None:
+            found.append(
+                Lint(
+                    number,
+                    "shadowed-rule",
+                    f"never fires: rule {earlier + 1} comes first and holds wherever "
+                    f"rule {number} does",
+                )
+            )
+            dead.add(i)
+    found += _trailing_fallback_lints(policy, dead)
+    found.sort(key=lambda lint: (lint.rule, KINDS.index(lint.kind), lint.predicate or 0))
+    return found
+
+
+def _parse_for_report(text: str, spec: TaskSpec | None, report: VerifyReport) -> Policy | None:
+    """Parse ``text``; on failure record why in ``report`` and return ``None``."""
+    try:
+        policy = parse(text, task=spec)
+    except PolicySyntaxError as exc:
+        report.checks.append(("syntax", False))
+        report.errors.append(str(exc))
+        return None
+    except PolicyTaskError as exc:
+        report.checks.append(("syntax", True))
+        try:  # without names, the policy parses anyway: list every problem, not the first
+            return parse(text)
+        except PolicySyntaxError:
+            report.checks.append((f"task {spec.id}", False))
+            report.errors.append(str(exc))
+            return None
+    report.checks.append(("syntax", True))
+    return policy
+
+
+def _check_round_trip(policy: Policy, report: VerifyReport) -> None:
+    """``parse(unparse(p)) == p``, and the printed text is a fixed point."""
+    try:
+        text = unparse(policy)
+    except ValueError as exc:
+        report.checks.append(("round trip", False))
+        report.errors.append(f"cannot print the policy: {exc}")
+        return
+    report.text = text
+    try:
+        again = parse(text)
+    except PolicySyntaxError as exc:
+        report.checks.append(("round trip", False))
+        report.errors.append(f"the printed policy does not parse: {exc}")
+        return
+    same = again == policy
+    report.checks.append(("round trip", same))
+    if not same:
+        report.errors.append("parse(unparse(p)) differs from p")
+    fixed = unparse(again) == text
+    report.checks.append(("fixed point", fixed))
+    if not fixed:
+        report.errors.append("unparse(parse(text)) differs from the printed text")
+
+
+def _box(rule: Rule) -> Box:
+    """Per dimension the rule names, the open interval ``(lower, upper)`` it allows."""
+    box: Box = {}
+    for pred in rule.predicates:
+        lower, upper = box.get(pred.dim, (-math.inf, math.inf))
+        if pred.op == ">":
+            lower = max(lower, pred.threshold)
+        else:
+            upper = min(upper, pred.threshold)
+        box[pred.dim] = (lower, upper)
+    return box
+
+
+def _inside(inner: Box, outer: Box) -> bool:
+    """Whether every state in ``inner`` is in ``outer`` (NaN and infinities included).
+
+    ``outer`` must name every dimension it bounds in ``inner`` too: a dimension only
+    ``outer`` names lets ``inner`` hold on NaN there, where ``outer`` does not.
+    """
+    return all(
+        dim in inner and inner[dim][0] >= lower and inner[dim][1] <= upper
+        for dim, (lower, upper) in outer.items()
+    )
+
+
+def _strongest(rule: Rule) -> dict[tuple[int, str], int]:
+    """Per ``(dim, op)``, the index of the first predicate with the tightest threshold."""
+    best: dict[tuple[int, str], int] = {}
+    for k, pred in enumerate(rule.predicates):
+        key = (pred.dim, pred.op)
+        if key not in best:
+            best[key] = k
+            continue
+        held = rule.predicates[best[key]].threshold
+        if (pred.threshold > held) if pred.op == ">" else (pred.threshold < held):
+            best[key] = k
+    return best
+
+
+def _contradiction(rule: Rule) -> tuple[Predicate, Predicate] | None:
+    """The first lower and upper bound that leave nothing between them, if any."""
+    best = _strongest(rule)
+    for (dim, op), k in best.items():
+        if op == ">" and (dim, "<") in best:
+            low, high = rule.predicates[k], rule.predicates[best[(dim, "<")]]
+            if low.threshold >= high.threshold:
+                return low, high
+    return None
+
+
+def _predicate_lints(rule: Rule, number: int) -> list[Lint]:
+    """Duplicated predicates, and predicates a stronger one in the rule implies."""
+    best = _strongest(rule)
+    found = []
+    for k, pred in enumerate(rule.predicates):
+        if pred in rule.predicates[:k]:
+            found.append(
+                Lint(number, "duplicate-predicate", f"duplicate predicate {_text(pred)}", k + 1)
+            )
+            continue
+        strong = rule.predicates[best[(pred.dim, pred.op)]]
+        if strong.threshold != pred.threshold:
+            found.append(
+                Lint(
+                    number,
+                    "implied-predicate",
+                    f"predicate {_text(pred)} is implied by {_text(strong)}",
+                    k + 1,
+                )
+            )
+    return found
+
+
+def _trailing_fallback_lints(policy: Policy, dead: set[int]) -> list[Lint]:
+    """Live rules at the end (dead ones skipped) that pick the fallback's action anyway.
+
+    If every live rule is such a rule, the first one is kept (not linted): a policy
+    needs one rule, and this one picks the fallback whether it fires or not.
+    """
+    trailing = []
+    for i in reversed(range(len(policy))):
+        if i in dead:
+            continue
+        if policy[i].action != policy.fallback:
+            break
+        trailing.append(i)
+    else:  # no live rule with another action: keep the first live rule
+        trailing = trailing[:-1]
+    return [
+        Lint(
+            i + 1,
+            "repeats-fallback",
+            f"only repeats the fallback action {policy.fallback} at the end of the policy",
+        )
+        for i in sorted(trailing)
+    ]
+
+
+def _text(pred: Predicate) -> str:
+    return f"s[{pred.dim}] {pred.op} {format_number(pred.threshold)}"
+
+
+def _count(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
