@@ -9,8 +9,14 @@ from .language import format_number, parse, unparse
 from .policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
 from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 from .toolbox import make_toolbox
+from .verify import Lint, VerifyReport, lints, simplify, verify
 
 __all__ = [
+    "Lint",
+    "VerifyReport",
+    "lints",
+    "simplify",
+    "verify",
     "AddStatus",
     "ArchiveStats",
     "MapElites",

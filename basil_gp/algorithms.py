@@ -12,7 +12,7 @@ from deap import tools
 
 from .archive import MapElites
 
-LOG_FIELDS = ("gen", "nevals", "archive", "best", "return", "rules", "predicates", "val")
+LOG_FIELDS = ("gen", "nevals", "archive", "best", "mean", "return", "rules", "predicates", "val")
 
 
 def basil(
@@ -116,6 +116,7 @@ def basil(
             gen=gen,
             nevals=nevals,
             archive=len(archive),
+            mean=archive.stats().obj_mean,
             best=best.fitness.values[0],
             rules=len(best),
             predicates=best.complexity,

@@ -5,21 +5,19 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from . import __version__
+from .cli_io import UsageError, read_policy_text
 from .errors import BasilError
 
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
 
 
-class UsageError(BasilError):
-    """A command line that cannot run (missing file, bad option value)."""
-
-
 def command(name: str):
-    """Register ``run_<name>`` as the handler of ``basil <name>``."""
+    """Register the handler of ``basil <name>``."""
 
     def register(func):
         _COMMANDS[name] = func
@@ -28,36 +26,25 @@ def command(name: str):
     return register
 
 
-def read_policy_text(path: str) -> str:
-    """The text of a policy file, or a :class:`UsageError` that names the problem."""
-    file = Path(path)
-    try:
-        return file.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UsageError(f"no such file: {path}") from None
-    except IsADirectoryError:
-        raise UsageError(f"{path} is a directory, not a policy file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UsageError(f"cannot read {path}: {exc}") from None
-
-
-def load_policy(path: str, env: str | None = None):
+def load_policy(path: str, env=None):
     """Parse the policy file at ``path`` (names resolved against ``env``)."""
     from .language import parse
 
     return parse(read_policy_text(path), task=env)
 
 
+# -- verify, simplify, eval, export ----------------------------------------------------
+
+
 @command("verify")
 def run_verify(args: argparse.Namespace) -> int:
+    from .tasks import get_task
     from .verify import verify
 
     if args.env is not None:
-        from .tasks import get_task
-
         get_task(args.env)
     report = verify(read_policy_text(args.file), task=args.env)
-    print(report.format() if hasattr(report, "format") else report)
+    print(report.format())
     return 0 if report.ok else 1
 
 
@@ -78,45 +65,258 @@ def run_eval(args: argparse.Namespace) -> int:
     from .engine import evaluate
     from .tasks import get_task
 
-    spec = get_task(args.env)
-    policy = load_policy(args.file, spec)
     if args.episodes < 1:
         raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+    spec = get_task(args.env)
+    policy = load_policy(args.file, spec)
     returns = evaluate([policy], spec, episodes=args.episodes, seed=args.seed)[0]
+    mean = float(np.mean(returns))
     result = {
         "env": spec.id,
         "episodes": int(args.episodes),
         "seed": int(args.seed),
-        "mean": float(np.mean(returns)),
+        "mean": mean,
         "std": float(np.std(returns)),
         "min": float(np.min(returns)),
         "max": float(np.max(returns)),
-        "solved": bool(
-            spec.reward_threshold is not None and np.mean(returns) >= spec.reward_threshold
-        ),
+        "solved": bool(spec.reward_threshold is not None and mean >= spec.reward_threshold),
     }
     if args.json:
         print(json.dumps(result))
         return 0
-    threshold = spec.reward_threshold
-    print(f"env       {result['env']}")
     last = args.seed + args.episodes - 1
+    print(f"env       {result['env']}")
     print(f"episodes  {result['episodes']} (reset seeds {args.seed} to {last})")
     print(f"mean      {result['mean']:.3f} ± {result['std']:.3f} (std)")
     print(f"min, max  {result['min']:.1f}, {result['max']:.1f}")
     mark = "yes" if result["solved"] else "no"
-    print(f"solved    {mark} (reward threshold {threshold})")
+    print(f"solved    {mark} (reward threshold {spec.reward_threshold})")
     return 0
+
+
+@command("export")
+def run_export(args: argparse.Namespace) -> int:
+    from . import export
+
+    policy = load_policy(args.file, args.env)
+    writer = {"python": export.to_python, "json": export.to_json, "markdown": export.to_markdown}
+    print(writer[args.format](policy, args.env), end="")
+    return 0
+
+
+# -- evolve, show ----------------------------------------------------------------------
+
+
+class Progress:
+    """A one-line progress bar on a terminal, plain log lines otherwise, or nothing."""
+
+    def __init__(self, total: int, mode: str, stream=sys.stderr):
+        self.total, self.mode, self.stream = total, mode, stream
+        self.start = time.perf_counter()
+        self.first_gen: int | None = None
+
+    def __call__(self, gen: int, record: dict, archive) -> None:
+        if self.mode == "quiet":
+            return
+        if self.first_gen is None:
+            self.first_gen = gen
+        elapsed = time.perf_counter() - self.start
+        done = gen - self.first_gen + 1
+        eta = elapsed / done * (self.total - gen)
+        line = (
+            f"gen {gen}/{self.total}  best return {record['return']:.2f}  "
+            f"val {record['val']:.2f}  archive {len(archive)}  "
+            f"elapsed {elapsed:.1f}s  eta ≤{eta:.0f}s"
+        )
+        if self.mode == "bar":
+            width = 20
+            filled = int(width * gen / self.total)
+            print(
+                f"\r[{'#' * filled}{'.' * (width - filled)}] {line}\033[K",
+                end="",
+                file=self.stream,
+                flush=True,
+            )
+        else:
+            print(line, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.mode == "bar":
+            print(file=self.stream)
+
+
+_EVOLVE_KEYS = (
+    "rules",
+    "max_rules",
+    "max_predicates",
+    "lam",
+    "population",
+    "generations",
+    "episodes",
+    "elites",
+    "cxpb",
+    "mutpb",
+    "descriptor",
+    "seed",
+    "init",
+    "target",
+    "patience",
+    "validation_episodes",
+    "test_episodes",
+    "checkpoint_every",
+    "workers",
+    "dask",
+)
+
+
+@command("evolve")
+def run_evolve(args: argparse.Namespace) -> int:
+    from .config import RunConfig, load_toml
+    from .runner import default_out_dir, evolve, summary_lines
+    from .tasks import get_task
+
+    if args.resume:
+        out = Path(args.resume)
+        config = RunConfig(env="")
+    else:
+        if args.env is None:
+            raise UsageError("give a task id (e.g. 'basil evolve CartPole-v1') or --resume DIR")
+        settings = load_toml(args.config) if args.config else {}
+        settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
+        config = RunConfig(env=get_task(args.env).id, **settings)
+        config.check()
+        out = Path(args.out) if args.out else default_out_dir(config.env)
+    for path in config.init:
+        read_policy_text(path)  # fail early on a missing seed file
+    mode = "quiet" if args.quiet else ("bar" if sys.stderr.isatty() else "log")
+    work_map = _make_map(args.workers or config.workers, args.dask or config.dask)
+    progress = None
+    try:
+        if args.resume:
+            from .runner import read_checkpoint
+
+            state = read_checkpoint(out)
+            total = state["config"]["generations"]
+        else:
+            total = config.generations
+        progress = Progress(total, mode)
+        result = evolve(config, out, resume=bool(args.resume), progress=progress, map=work_map)
+    except KeyboardInterrupt:
+        if progress:
+            progress.close()
+        print(
+            f"basil evolve: interrupted; resume with 'basil evolve --resume {out}'", file=sys.stderr
+        )
+        return 130
+    finally:
+        close = getattr(work_map, "close", None)
+        if close is not None:
+            close()
+    progress.close()
+    print("\n".join(summary_lines(result)))
+    return 0
+
+
+def _make_map(workers: int | None, dask: str | None):
+    if (workers is None or workers <= 1) and not dask:
+        return None
+    try:
+        from .parallel import make_map
+    except ImportError as exc:  # pragma: no cover
+        raise UsageError(f"parallel evaluation is unavailable: {exc}") from None
+    return make_map(workers=workers, dask=dask)
+
+
+@command("show")
+def run_show(args: argparse.Namespace) -> int:
+    path = Path(args.dir) / "archive.json"
+    if not path.exists():
+        raise UsageError(
+            f"{args.dir} holds no archive.json (is it a 'basil evolve' run directory?)"
+        )
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+        elites = sorted(data["elites"], key=lambda e: -e["fitness"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise UsageError(f"{path} is not a basil-gp archive: {exc}") from None
+    if args.top is not None:
+        elites = elites[: args.top]
+    print(f"{'cell':<10} {'rules':>5} {'preds':>5} {'fitness':>10} {'test':>10}  policy")
+    for e in elites:
+        test = e.get("test", {}).get("mean")
+        test_text = f"{test:10.2f}" if test is not None else f"{'-':>10}"
+        one_line = " ".join(e["text"].split())
+        cell = ",".join(str(c) for c in e["cell"])
+        print(
+            f"{cell:<10} {e['rules']:>5} {e['complexity']:>5} {e['fitness']:>10.2f} "
+            f"{test_text}  {one_line}"
+        )
+    return 0
+
+
+# -- the parser ------------------------------------------------------------------------
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``basil`` command."""
     parser = argparse.ArgumentParser(
-        prog="basil",
-        description="Evolve, check and run compact rule-list policies (BASIL).",
+        prog="basil", description="Evolve, check and run compact rule-list policies (BASIL)."
     )
     parser.add_argument("--version", action="version", version=f"basil-gp {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("evolve", help="evolve a policy for a Gymnasium task")
+    p.add_argument("env", nargs="?", help="Gymnasium task id, e.g. CartPole-v1")
+    p.add_argument("--rules", type=int, help="exact number of rules K")
+    p.add_argument("--max-rules", dest="max_rules", type=int, help="at most K rules")
+    p.add_argument(
+        "--max-predicates",
+        dest="max_predicates",
+        type=int,
+        help="at most this many predicates per rule (2)",
+    )
+    p.add_argument("--lambda", dest="lam", type=float, help="penalty per predicate λ")
+    p.add_argument("--population", type=int, help="population size N (200)")
+    p.add_argument("--generations", type=int, help="most generations G (500)")
+    p.add_argument("--episodes", type=int, help="search episodes per policy and generation (5)")
+    p.add_argument("--elites", type=int, help="elites K kept per generation (N/4)")
+    p.add_argument("--cxpb", type=float, help="crossover probability (0.5)")
+    p.add_argument("--mutpb", type=float, help="mutation probability (0.9)")
+    p.add_argument(
+        "--descriptor",
+        choices=("structure", "behaviour"),
+        help="archive descriptor: (rules, mean |threshold|) or mean visited state",
+    )
+    p.add_argument("--seed", type=int, help="the run's seed (0)")
+    p.add_argument("--init", nargs="+", metavar="FILE", help="hand-written seed policies")
+    p.add_argument("--target", type=float, help="stop when the validation mean reaches it")
+    p.add_argument("--patience", type=int, help="stop after this many generations without progress")
+    p.add_argument("--validation-episodes", dest="validation_episodes", type=int)
+    p.add_argument(
+        "--test-episodes",
+        dest="test_episodes",
+        type=int,
+        help="held-out test episodes for the report (1000)",
+    )
+    p.add_argument(
+        "--checkpoint-every",
+        dest="checkpoint_every",
+        type=int,
+        help="write a checkpoint every N generations (10)",
+    )
+    p.add_argument("--workers", type=int, help="local worker processes (1)")
+    p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, tcp://host:8786")
+    p.add_argument("--config", metavar="FILE.toml", help="settings file (flags override it)")
+    p.add_argument("--out", metavar="DIR", help="run directory (runs/<env>-<timestamp>)")
+    p.add_argument("--resume", metavar="DIR", help="continue the run in DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+    p = sub.add_parser("eval", help="evaluate a policy on held-out episodes")
+    p.add_argument("file")
+    p.add_argument("--env", required=True, help="Gymnasium task id, e.g. CartPole-v1")
+    p.add_argument("--episodes", type=int, default=1000, help="number of episodes (1000)")
+    p.add_argument("--seed", type=int, default=1_000_000, help="seed of episode 0 (1000000)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
 
     p = sub.add_parser("verify", help="check a policy file: round trip, task fit, lints")
     p.add_argument("file", help="policy file in the basil-gp language")
@@ -127,12 +327,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--env", help="Gymnasium task id (for names)")
     p.add_argument("--names", action="store_true", help="print variables and actions by name")
 
-    p = sub.add_parser("eval", help="evaluate a policy on held-out episodes")
+    p = sub.add_parser("export", help="export a policy as Python, JSON or Markdown")
     p.add_argument("file")
-    p.add_argument("--env", required=True, help="Gymnasium task id, e.g. CartPole-v1")
-    p.add_argument("--episodes", type=int, default=1000, help="number of episodes (1000)")
-    p.add_argument("--seed", type=int, default=1_000_000, help="seed of episode 0 (1000000)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--format", choices=("python", "json", "markdown"), default="python")
+    p.add_argument("--env", help="Gymnasium task id (for names)")
+
+    p = sub.add_parser("show", help="the archive of a run, best first")
+    p.add_argument("dir", help="a run directory written by 'basil evolve'")
+    p.add_argument("--top", type=int, help="show only the N best")
     return parser
 
 

@@ -1,0 +1,132 @@
+"""The settings of an evolution run: defaults, TOML files and validation."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from .errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+
+@dataclass
+class RunConfig:
+    """Everything ``basil evolve`` takes; ``None`` means "the task's default".
+
+    Example:
+        >>> RunConfig(env="CartPole-v1").population
+        200
+    """
+
+    env: str = ""
+    rules: int | None = None
+    max_rules: int | None = None
+    max_predicates: int | None = None
+    lam: float | None = None
+    population: int = 200
+    generations: int = 500
+    episodes: int | None = None
+    elites: int | None = None
+    cxpb: float = 0.5
+    mutpb: float = 0.9
+    descriptor: str = "structure"
+    seed: int = 0
+    init: list[str] = field(default_factory=list)
+    target: float | None = None
+    patience: int | None = None
+    validation_episodes: int | None = None
+    test_episodes: int = 1000
+    checkpoint_every: int = 10
+    workers: int = 1
+    dask: str | None = None
+
+    def n_elites(self) -> int:
+        """K: the configured elites, else the paper's top 25 % of the population."""
+        return self.elites if self.elites is not None else max(1, self.population // 4)
+
+    def toolbox_settings(self) -> dict:
+        """The keywords for :func:`basil_gp.make_toolbox`."""
+        return {
+            "n_rules": self.rules,
+            "max_rules": self.max_rules if self.rules is None else None,
+            "max_predicates": self.max_predicates,
+            "lam": self.lam,
+            "episodes": self.episodes,
+            "descriptor": self.descriptor,
+            "target": self.target,
+            "validation_episodes": self.validation_episodes,
+        }
+
+    def to_dict(self) -> dict:
+        """Plain data (for ``config.json`` and reports)."""
+        return asdict(self)
+
+    def check(self) -> None:
+        """Raise :class:`ConfigError` naming the key and the allowed values."""
+        positive = ["population", "generations", "test_episodes", "checkpoint_every", "workers"]
+        optional_positive = [
+            "rules",
+            "max_rules",
+            "max_predicates",
+            "episodes",
+            "elites",
+            "patience",
+            "validation_episodes",
+        ]
+        for key in positive + optional_positive:
+            value = getattr(self, key)
+            if value is None and key in optional_positive:
+                continue
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{key} must be a whole number >= 1, got {value!r}")
+        for key in ("cxpb", "mutpb"):
+            value = getattr(self, key)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not 0 <= value <= 1
+            ):
+                raise ConfigError(f"{key} must be a probability between 0 and 1, got {value!r}")
+        if self.lam is not None and (not isinstance(self.lam, (int, float)) or self.lam < 0):
+            raise ConfigError(f"lambda must be a number >= 0, got {self.lam!r}")
+        if self.descriptor not in ("structure", "behaviour"):
+            raise ConfigError(
+                f"descriptor must be one of 'structure', 'behaviour', got {self.descriptor!r}"
+            )
+        if self.elites is not None and self.elites > self.population:
+            raise ConfigError(
+                f"elites ({self.elites}) cannot exceed the population ({self.population})"
+            )
+        if self.rules is not None and self.max_rules is not None:
+            raise ConfigError("give either rules (an exact count) or max_rules, not both")
+
+
+_ALIASES = {"lambda": "lam", "max-rules": "max_rules"}
+
+
+def load_toml(path: str | Path) -> dict:
+    """The settings in a TOML file, keys checked against :class:`RunConfig`."""
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"no such config file: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"cannot read config file {path}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML: {exc}") from None
+    known = {f.name: f for f in fields(RunConfig)}
+    settings = {}
+    for raw_key, value in data.items():
+        key = _ALIASES.get(raw_key, raw_key.replace("-", "_"))
+        if key not in known:
+            allowed = ", ".join(sorted(k if k != "lam" else "lambda" for k in known))
+            raise ConfigError(f"{path}: unknown key {raw_key!r}; allowed keys: {allowed}")
+        settings[key] = value
+    if "init" in settings and isinstance(settings["init"], str):
+        settings["init"] = [settings["init"]]
+    return settings

@@ -1,0 +1,316 @@
+"""One evolution run end to end: toolbox, algorithm, checkpoints and artefacts.
+
+The faces (CLI, notebooks) call :func:`evolve`; the core knows nothing of files.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import pickle
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import algorithms
+from .archive import MapElites
+from .config import RunConfig
+from .errors import BasilError
+from .evaluation import test_seeds
+from .io import write_atomic
+from .language import unparse
+from .policy import Policy
+from .tasks import get_task
+from .toolbox import make_toolbox
+
+CHECKPOINT = "checkpoint.pkl"
+CONFIG = "config.json"
+
+
+class RunDirError(BasilError):
+    """An output directory that cannot take this run, or a checkpoint that cannot be read."""
+
+
+@dataclass
+class RunResult:
+    """What a finished run leaves: the chosen policy, its test figures and the archive."""
+
+    best: Policy
+    test_returns: np.ndarray
+    archive: MapElites
+    logbook: object
+    generations: int
+    wall_time: float
+    out: Path
+    config: RunConfig
+
+    @property
+    def test_mean(self) -> float:
+        """Mean return of the best policy over the held-out test episodes."""
+        return float(np.mean(self.test_returns))
+
+    @property
+    def test_std(self) -> float:
+        """Standard deviation of those returns."""
+        return float(np.std(self.test_returns))
+
+
+def default_out_dir(env: str) -> Path:
+    """``runs/<env>-<timestamp>``."""
+    return Path("runs") / f"{env}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def evolve(
+    config: RunConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: Callable | None = None,
+    map: Callable | None = None,
+) -> RunResult:
+    """Run (or resume) BASIL as ``config`` says, writing everything under ``out``.
+
+    Args:
+        config: the run's settings.
+        out: the run directory (``config.json``, ``checkpoint.pkl``, artefacts).
+        resume: continue the run whose checkpoint is in ``out``; the result is exactly the
+            one an uninterrupted run with the same seed gives.
+        progress: ``f(gen, record, archive)`` after every generation.
+        map: a map for evaluation chunks (a process pool, Dask); default: in process.
+    """
+    out = Path(out)
+    if resume:
+        state = read_checkpoint(out)
+        config = RunConfig(**state["config"])
+    else:
+        _claim(out, config)
+        state = None
+    config.check()
+    spec = get_task(config.env)
+    toolbox = make_toolbox(spec, seed=config.seed, map=map, **config.toolbox_settings())
+    if state is None:
+        population = _initial_population(config, toolbox)
+        archive, logbook, start = toolbox.archive(), None, 1
+        toolbox_elapsed = 0.0
+    else:
+        if state.get("finished"):
+            population, archive, logbook = state["population"], state["archive"], state["logbook"]
+            start = config.generations + 1  # nothing left to do
+        else:
+            population, archive, logbook = state["population"], state["archive"], state["logbook"]
+            start = state["generation"] + 1
+        toolbox.rng.setstate(state["rng"])
+        toolbox_elapsed = state.get("elapsed", 0.0)
+
+    started = time.perf_counter()
+    latest: dict = {}
+
+    def snapshot(gen, population, archive, logbook, finished=False) -> dict:
+        return {
+            "format": "basil-gp checkpoint",
+            "version": 1,
+            "config": config.to_dict(),
+            "generation": gen,
+            "population": population,
+            "archive": archive,
+            "logbook": logbook,
+            "rng": toolbox.rng.getstate(),
+            "elapsed": toolbox_elapsed + time.perf_counter() - started,
+            "finished": finished,
+        }
+
+    def on_generation(gen, population, archive, logbook):
+        latest["state"] = pickle.dumps(snapshot(gen, population, archive, logbook))
+        if gen % config.checkpoint_every == 0:
+            write_atomic(out / CHECKPOINT, latest["state"])
+        if progress is not None:
+            progress(gen, logbook[-1], archive)
+
+    try:
+        archive, logbook = algorithms.basil(
+            population,
+            toolbox,
+            archive,
+            ngen=config.generations,
+            cxpb=config.cxpb,
+            mutpb=config.mutpb,
+            n_elites=config.n_elites(),
+            verbose=False,
+            target=config.target,
+            patience=config.patience if config.patience is not None else _default_patience(spec),
+            start_gen=start,
+            logbook=logbook,
+            on_generation=on_generation,
+        )
+    except KeyboardInterrupt:
+        if "state" in latest:  # the last complete generation
+            write_atomic(out / CHECKPOINT, latest["state"])
+        raise
+    search_time = toolbox_elapsed + time.perf_counter() - started
+    generations = logbook[-1]["gen"] if len(logbook) else 0
+    final_population = pickle.loads(latest["state"])["population"] if latest else population
+    write_atomic(
+        out / CHECKPOINT,
+        pickle.dumps(
+            {
+                **snapshot(generations, final_population, archive, logbook, True),
+                "elapsed": search_time,
+            }
+        ),
+    )
+
+    best = algorithms.select_final(archive, toolbox)
+    seeds = test_seeds(config.test_episodes)
+    test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
+    best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
+    _test_elites(archive, toolbox, seeds)
+    result = RunResult(best, test_returns, archive, logbook, generations, search_time, out, config)
+    write_artefacts(result)
+    return result
+
+
+def _default_patience(spec) -> int | None:
+    """Generations without progress before stopping (none where a target exists)."""
+    return None if spec.max_return is not None else 60
+
+
+def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
+    if not config.init:
+        return toolbox.population(n=config.population)
+    from .cli_io import read_policy_text  # a face helper: reading user files
+
+    texts = [read_policy_text(path) for path in config.init]
+    return toolbox.seed_population(texts, config.population)
+
+
+def _test_elites(archive: MapElites, toolbox, seeds) -> None:
+    elites = [elite for _, elite in archive.items()]
+    returns, _ = toolbox.evaluator.returns(elites, seeds, map=toolbox.map)
+    for elite, row in zip(elites, returns):
+        elite.test = {"mean": float(row.mean()), "std": float(row.std())}
+
+
+def _claim(out: Path, config: RunConfig) -> None:
+    """Make ``out`` this run's directory, refusing one that holds another run."""
+    if (out / CONFIG).exists() or (out / CHECKPOINT).exists():
+        try:
+            held = json.loads((out / CONFIG).read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            held = {}
+        what = f"a {held.get('env', 'different')} run (seed {held.get('seed', '?')})"
+        raise RunDirError(
+            f"{out} already holds {what}; continue it with 'basil evolve --resume {out}' "
+            "or choose another --out directory"
+        )
+    if out.exists() and not out.is_dir():
+        raise RunDirError(f"{out} exists and is not a directory; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    write_atomic(out / CONFIG, json.dumps(config.to_dict(), indent=1) + "\n")
+
+
+def read_checkpoint(out: str | Path) -> dict:
+    """The state in ``out/checkpoint.pkl``, or a :class:`RunDirError` that says why not."""
+    path = Path(out) / CHECKPOINT
+    if not path.exists():
+        raise RunDirError(f"{out} holds no checkpoint ({CHECKPOINT}); nothing to resume")
+    try:
+        state = pickle.loads(path.read_bytes())
+    except Exception as exc:
+        raise RunDirError(
+            f"the checkpoint {path} is corrupted ({type(exc).__name__}); "
+            "delete the directory to start the run again"
+        ) from None
+    if not isinstance(state, dict) or state.get("format") != "basil-gp checkpoint":
+        raise RunDirError(f"{path} is not a basil-gp checkpoint")
+    return state
+
+
+# -- artefacts ------------------------------------------------------------------------
+
+
+def write_artefacts(result: RunResult) -> None:
+    """best.basil, archive.json, logbook.csv, archive.png, progress.png, report.md."""
+    from . import plots
+
+    out, spec = result.out, get_task(result.config.env)
+    write_atomic(out / "best.basil", unparse(result.best))
+    result.archive.save(out / "archive.json")
+    write_atomic(out / "logbook.csv", logbook_csv(result.logbook))
+    plots.archive_heatmap(result.archive, out / "archive.png", title=f"{spec.id} archive")
+    plots.progress(result.logbook, out / "progress.png", title=f"{spec.id} progress")
+    write_atomic(out / "report.md", report_markdown(result))
+
+
+def logbook_csv(logbook) -> str:
+    """The logbook as CSV (one row per generation)."""
+    buffer = io.StringIO()
+    fields = list(logbook.header) if logbook.header else sorted(logbook[0]) if logbook else []
+    writer = csv.DictWriter(buffer, fieldnames=fields, extrasaction="ignore")
+    writer.writeheader()
+    for record in logbook:
+        writer.writerow(record)
+    return buffer.getvalue()
+
+
+def summary_lines(result: RunResult) -> list[str]:
+    """The end-of-run summary the CLI prints."""
+    spec = get_task(result.config.env)
+    best = result.best
+    solved = spec.reward_threshold is not None and result.test_mean >= spec.reward_threshold
+    return [
+        f"best policy ({best.n_rules} rules, {best.complexity} predicates):",
+        "",
+        *("    " + line for line in unparse(best, spec, names=True).splitlines()),
+        "",
+        f"test return   {result.test_mean:.2f} ± {result.test_std:.2f} over "
+        f"{len(result.test_returns)} held-out episodes (seeds 1000000+)"
+        + (f"; solved (threshold {spec.reward_threshold:g})" if solved else ""),
+        f"search        {result.generations} generations in {result.wall_time:.1f} s",
+        f"written to    {result.out}/",
+    ]
+
+
+def report_markdown(result: RunResult) -> str:
+    """report.md: the run's config, its results table and the best policy."""
+    spec = get_task(result.config.env)
+    cfg = {k: v for k, v in result.config.to_dict().items() if v not in (None, [], "")}
+    rows = "\n".join(f"| `{k}` | `{v}` |" for k, v in cfg.items())
+    best = result.best
+    n_test = len(result.test_returns)
+    return f"""# basil-gp run: {spec.id}
+
+## Results
+
+| | |
+|---|---|
+| held-out test return | {result.test_mean:.2f} ± {result.test_std:.2f} ({n_test} episodes) |
+| validation return | {getattr(best, "validation", float("nan")):.2f} |
+| rules / predicates | {best.n_rules} / {best.complexity} |
+| generations | {result.generations} |
+| search wall time | {result.wall_time:.1f} s |
+| archive | {len(result.archive)} elites, coverage {result.archive.stats().coverage:.0%} |
+| reward threshold | {spec.reward_threshold} |
+
+## Best policy
+
+```
+{unparse(best, spec, names=True)}```
+
+Index form (`best.basil`):
+
+```
+{unparse(best)}```
+
+## Configuration
+
+| key | value |
+|---|---|
+{rows}
+
+![archive](archive.png)
+![progress](progress.png)
+"""
