@@ -1,0 +1,1 @@
+"""Batched, Gymnasium-exact evaluation of rule-list policies."""

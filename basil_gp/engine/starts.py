@@ -1,0 +1,48 @@
+"""Start states of the native kernels, taken from the real Gymnasium environment.
+
+Episode ``i`` of an evaluation with seed ``S`` starts from ``env.reset(seed=S + i)``; the
+kernels copy that state (``env.unwrapped.state``) and the observation ``reset`` returned,
+so their episodes start exactly where Gymnasium's would.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Sequence
+
+import numpy as np
+
+
+@functools.lru_cache(maxsize=16)
+def _env(task_id: str):
+    import gymnasium as gym
+
+    return gym.make(task_id)
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _start(task_id: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    env = _env(task_id)
+    obs, _ = env.reset(seed=seed)
+    state = np.array(env.unwrapped.state, dtype=np.float64)
+    obs = np.array(obs)
+    state.flags.writeable = obs.flags.writeable = False
+    return state, obs
+
+
+def start_states(task_id: str, seeds: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """``(state [S, E] float64, obs [D, E])`` of ``reset(seed=s)`` for each seed.
+
+    The state is the unwrapped environment's ``state`` widened to float64 (exact); the
+    observation keeps the dtype Gymnasium returned.
+
+    Example:
+        >>> state, obs = start_states("CartPole-v1", [0, 1])
+        >>> state.shape, obs.shape, obs.dtype.name
+        ((4, 2), (4, 2), 'float32')
+    """
+    pairs = [_start(task_id, int(s)) for s in seeds]
+    if not pairs:
+        state, obs = _start(task_id, 0)
+        return np.empty((state.shape[0], 0)), np.empty((obs.shape[0], 0), obs.dtype)
+    return np.stack([p[0] for p in pairs], axis=1), np.stack([p[1] for p in pairs], axis=1)
