@@ -1,1 +1,13 @@
-"""Batched, Gymnasium-exact evaluation of rule-list policies."""
+"""Batched, Gymnasium-exact evaluation of rule-list policies.
+
+Example:
+    >>> from basil_gp.policy import Policy, Predicate, Rule
+    >>> p = Policy([Rule((Predicate(2, ">", 0.0),), 1)], fallback=0)
+    >>> evaluate([p], "CartPole-v1", episodes=2)
+    array([[41., 51.]])
+"""
+
+from .compiled import CompiledPolicies, PolicyBatch, compile_policies
+from .evaluate import Evaluation, evaluate
+
+__all__ = ["CompiledPolicies", "Evaluation", "PolicyBatch", "compile_policies", "evaluate"]

@@ -65,12 +65,13 @@ class AcrobotKernel:
         >>> term = np.empty(1, bool)
         >>> k.step(state, k.action_values()[[2]], obs, term)
         >>> obs[[0, 4], 0].tolist(), term.tolist()
-        ([1.0, -0.1368180215358734], [False])
+        ([0.9999120235443115, -0.1286618560552597], [False])
     """
 
     entry_point = "gymnasium.envs.classic_control.acrobot:AcrobotEnv"
     n_state = 6
     obs_dim = 6
+    n_actions = 3
 
     def __init__(self, capacity: int):
         self._buf = np.empty((30, capacity))

@@ -45,6 +45,7 @@ class CartPoleKernel:
     entry_point = "gymnasium.envs.classic_control.cartpole:CartPoleEnv"
     n_state = 4
     obs_dim = 4
+    n_actions = 2
 
     def __init__(self, capacity: int):
         self._buf = np.empty((6, capacity))

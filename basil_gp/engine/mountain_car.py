@@ -32,12 +32,13 @@ class MountainCarKernel:
         >>> term = np.empty(1, bool)
         >>> k.step(state, k.action_values()[[2]], obs, term)
         >>> obs[:, 0].tolist(), term.tolist()
-        ([-0.49916744232177734, 0.000832571473438293], [False])
+        ([-0.49917683005332947, 0.0008231570245698094], [False])
     """
 
     entry_point = "gymnasium.envs.classic_control.mountain_car:MountainCarEnv"
     n_state = 2
     obs_dim = 2
+    n_actions = 3
 
     def __init__(self, capacity: int):
         self._buf = np.empty((1, capacity))

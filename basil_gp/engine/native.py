@@ -123,7 +123,7 @@ def rollout_native(
         >>> from basil_gp.engine.compiled import compile_policies
         >>> c = compile_policies([Policy([Rule((Predicate(2, ">", 0.0),), 1)], 0)])
         >>> rollout_native(CartPoleKernel, c, "CartPole-v1", [0, 1], 500, capacity=64).returns
-        array([[39., 32.]])
+        array([[41., 51.]])
     """
     n_pol, n_ep = compiled.n_policies, len(seeds)
     total = n_pol * n_ep

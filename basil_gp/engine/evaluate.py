@@ -1,0 +1,154 @@
+"""``evaluate``: every policy on the same episodes, in one batched rollout."""
+
+from __future__ import annotations
+
+import operator
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import PolicyTaskError, TaskError
+from ..policy import Policy
+from ..tasks import TaskSpec, check_policy_fits, get_task
+from .compiled import compile_policies
+from .generic import rollout_generic
+from .native import native_kernel, rollout_native
+
+DEFAULT_EPISODES = 100
+NATIVE_BATCH = 8192  # environments stepped together by a native kernel
+GENERIC_BATCH = 32  # environment copies stepped together on the generic path
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """What ``evaluate(..., details=True)`` returns.
+
+    Attributes:
+        returns: ``[P, E]`` undiscounted returns (float64).
+        lengths: ``[P, E]`` steps of each episode.
+        state_mean, state_min, state_max: ``[P, E, D]`` statistics of the observations
+            each policy acted on in each episode (float64).
+        rule_counts: ``[P, R + 1]`` steps each rule fired, summed over episodes; the last
+            column counts the fallback, columns past a policy's rule count are 0.
+    """
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    state_mean: np.ndarray
+    state_min: np.ndarray
+    state_max: np.ndarray
+    rule_counts: np.ndarray
+
+
+def evaluate(
+    policies: Sequence[Policy] | Policy,
+    task: str | TaskSpec,
+    episodes: int | None = None,
+    seed: int = 0,
+    *,
+    seeds: Sequence[int] | None = None,
+    max_batch: int | None = None,
+    details: bool = False,
+) -> np.ndarray | Evaluation:
+    """Undiscounted returns ``[P, E]`` of every policy on the same ``E`` episodes.
+
+    Episode ``i`` starts from Gymnasium's ``reset(seed=seed + i)`` (or ``seeds[i]``), and
+    every return equals, exactly, the one a plain ``gymnasium.make`` + ``step`` loop with
+    :meth:`Policy.act <basil_gp.Policy.act>` gets. CartPole-v1, MountainCar-v0 and
+    Acrobot-v1 run on native NumPy kernels; any other registered task with a flat Box
+    observation and Discrete actions runs through Gymnasium's vector API.
+
+    Args:
+        policies: a sequence of policies (or a single one).
+        task: a Gymnasium id or a :class:`~basil_gp.TaskSpec`.
+        episodes: episodes per policy; default ``len(seeds)`` if given, else 100.
+        seed: the seed of episode 0.
+        seeds: explicit reset seeds, one per episode (replaces ``seed``).
+        max_batch: most environments stepped at once (the work is split to fit).
+        details: return an :class:`Evaluation` with lengths, observation statistics
+            and rule counts instead of the returns alone.
+
+    Raises:
+        TaskError: an unknown id or unsupported spaces.
+        PolicyTaskError: a policy reads a variable or picks an action the task lacks.
+
+    Example:
+        >>> from basil_gp.policy import Policy, Predicate, Rule
+        >>> p = Policy([Rule((Predicate(2, ">", -0.02), Predicate(3, ">", -0.3)), 1)], 0)
+        >>> evaluate(p, "CartPole-v1", episodes=3, seed=0)
+        array([[428., 500., 500.]])
+        >>> evaluate([p], "CartPole-v1", seeds=[7], details=True).lengths
+        array([[500]])
+    """
+    if isinstance(policies, Policy):
+        policies = [policies]
+    policies = list(policies)
+    for i, policy in enumerate(policies):
+        if not isinstance(policy, Policy):
+            raise TypeError(f"policies must be Policy objects; item {i} is {type(policy).__name__}")
+    spec = get_task(task)
+    for i, policy in enumerate(policies):
+        try:
+            check_policy_fits(policy, spec)
+        except PolicyTaskError as exc:
+            where = f"policy {i}: " if len(policies) > 1 else ""
+            raise PolicyTaskError(f"{where}{exc}") from None
+    seeds = _resolve_seeds(episodes, seed, seeds)
+    max_steps = _time_limit(spec)
+    if max_batch is not None and operator.index(max_batch) < 1:
+        raise ValueError(f"max_batch must be a positive int, got {max_batch!r}")
+    compiled = compile_policies(policies)
+    kernel = native_kernel(spec.id)
+    if kernel is not None and (spec.obs_dim, spec.n_actions) == (kernel.obs_dim, kernel.n_actions):
+        run = rollout_native(
+            kernel, compiled, spec.id, seeds, max_steps,
+            capacity=max_batch or NATIVE_BATCH, details=details,
+        )
+    else:
+        run = rollout_generic(
+            compiled, spec.id, seeds, max_steps, n_envs=max_batch or GENERIC_BATCH,
+            details=details,
+        )
+    if not details:
+        return run.returns
+    return Evaluation(
+        returns=run.returns,
+        lengths=run.lengths,
+        state_mean=run.state_sum / np.maximum(run.lengths, 1)[..., None],
+        state_min=run.state_min.astype(np.float64),
+        state_max=run.state_max.astype(np.float64),
+        rule_counts=run.rule_counts,
+    )
+
+
+def _resolve_seeds(episodes, seed, seeds) -> list[int]:
+    if seeds is not None:
+        seeds = [operator.index(s) for s in seeds]
+        if episodes is not None and operator.index(episodes) != len(seeds):
+            raise ValueError(f"episodes={episodes} but {len(seeds)} seeds were given")
+        return seeds
+    episodes = DEFAULT_EPISODES if episodes is None else operator.index(episodes)
+    if episodes < 0:
+        raise ValueError(f"episodes must be >= 0, got {episodes}")
+    seed = operator.index(seed)
+    return list(range(seed, seed + episodes))
+
+
+def _time_limit(spec: TaskSpec) -> int:
+    import gymnasium as gym
+
+    try:
+        registered = gym.spec(spec.id)
+    except Exception:
+        raise TaskError(
+            f"{spec.id!r} is not a registered Gymnasium id; register it with "
+            "gymnasium.register(...) before evaluating on it"
+        ) from None
+    limit = spec.max_episode_steps or registered.max_episode_steps
+    if limit is None:
+        raise TaskError(
+            f"{spec.id} has no time limit, so an episode may never end; register it with "
+            "max_episode_steps=... or pass a TaskSpec that sets max_episode_steps"
+        )
+    return int(limit)

@@ -1,0 +1,153 @@
+"""Evaluation of any registered Box/Discrete task through Gymnasium's vector API.
+
+A ``gymnasium.vector.SyncVectorEnv`` of ``n_envs`` copies of the task runs with
+autoreset disabled: when an episode ends, that copy alone is reset (``reset_mask``) with
+the seed of the next queued episode, so every episode starts from
+``reset(seed=seeds[i])`` exactly as a plain step loop would, whatever the others do.
+Rewards are summed in float64 in step order.
+
+Nothing here holds an environment between calls: a worker process given a task id and
+policies builds its own (the environment factory is a ``functools.partial`` of
+``gymnasium.make``, which pickles).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from ..errors import TaskError
+from .compiled import CompiledPolicies, PolicyBatch, extend_observations
+from .native import Rollout
+
+
+def make_vector_env(task_id: str, n_envs: int, max_steps: int | None):
+    """A ``SyncVectorEnv`` of ``n_envs`` copies of ``task_id``, autoreset disabled.
+
+    Example:
+        >>> envs = make_vector_env("CartPole-v1", 2, 500)
+        >>> envs.num_envs, envs.autoreset_mode.name
+        (2, 'DISABLED')
+        >>> envs.close()
+    """
+    import gymnasium as gym
+
+    try:
+        from gymnasium.vector import AutoresetMode
+    except ImportError:  # pragma: no cover - Gymnasium 1.0
+        raise TaskError(
+            "the generic evaluation path needs Gymnasium >= 1.1 (AutoresetMode); "
+            "upgrade with: pip install -U 'gymnasium>=1.1'"
+        ) from None
+    kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
+    factory = functools.partial(gym.make, task_id, **kwargs)
+    return gym.vector.SyncVectorEnv(
+        [factory] * n_envs, autoreset_mode=AutoresetMode.DISABLED
+    )
+
+
+def rollout_generic(
+    compiled: CompiledPolicies,
+    task_id: str,
+    seeds,
+    max_steps: int | None,
+    *,
+    n_envs: int = 32,
+    details: bool = False,
+) -> Rollout:
+    """Run every policy on every seed's episode in a Gymnasium vector environment.
+
+    Args:
+        compiled: the policies.
+        task_id: a registered id with a flat Box observation and Discrete actions.
+        seeds: the reset seed of each episode.
+        max_steps: the time limit (``None``: the registered one).
+        n_envs: copies stepped together (fewer if there are fewer episodes).
+        details: also gather observation statistics and rule counts.
+
+    Example:
+        >>> from basil_gp.policy import Policy, Predicate, Rule
+        >>> from basil_gp.engine.compiled import compile_policies
+        >>> c = compile_policies([Policy([Rule((Predicate(2, ">", 0.0),), 1)], 0)])
+        >>> rollout_generic(c, "CartPole-v1", [0, 1], 500, n_envs=2).returns
+        array([[41., 51.]])
+    """
+    n_pol, n_ep = compiled.n_policies, len(seeds)
+    total = n_pol * n_ep
+    n_envs = max(1, min(n_envs, total))
+    seeds = [int(s) for s in seeds]
+    returns = np.zeros(total)
+    lengths = np.zeros(total, dtype=np.int64)
+    n_counts = n_pol * (compiled.max_rules + 1)
+    counts = np.zeros(n_counts, dtype=np.int64)
+    actions_of = compiled.action_table().ravel()
+    if total == 0:
+        return _result(returns, lengths, n_pol, n_ep, counts, None, details)
+    envs = make_vector_env(task_id, n_envs, max_steps)
+    try:
+        d = envs.single_observation_space.shape[0]
+        obs_dtype = envs.single_observation_space.dtype
+        dtype = np.float32 if obs_dtype == np.float32 else np.float64
+        stats = (np.zeros((total, d)), np.full((total, d), np.inf), np.full((total, d), -np.inf))
+        slot = np.arange(n_envs)  # queue item of each copy; >= total: idle
+        next_item = n_envs
+        ret = np.zeros(n_envs)
+        steps = np.zeros(n_envs, dtype=np.int64)
+        run = _running_stats(n_envs, d)
+        obs, _ = envs.reset(seed=[seeds[i % n_ep] for i in slot])
+        batch = None
+        while True:
+            active = slot < total
+            if not active.any():
+                break
+            if batch is None:
+                batch = PolicyBatch(compiled, np.where(active, slot, 0) // n_ep, d, dtype)
+            ext = extend_observations(np.ascontiguousarray(obs.T, dtype=dtype))
+            rules = batch.decide(ext)
+            flat = batch.rule_base + rules
+            if details:
+                o = obs.astype(np.float64).T
+                np.add(run[0], o, out=run[0], where=active)
+                np.minimum(run[1], o, out=run[1], where=active)
+                np.maximum(run[2], o, out=run[2], where=active)
+                counts += np.bincount(flat[active], minlength=n_counts)
+            obs, reward, term, trunc, _ = envs.step(actions_of[flat])
+            ret += np.where(active, reward, 0.0)
+            steps += active
+            done = term | trunc
+            if not done.any():
+                continue
+            for i in np.flatnonzero(done & active):
+                item = slot[i]
+                returns[item], lengths[item] = ret[i], steps[i]
+                for total_stat, running in zip(stats, run):
+                    total_stat[item] = running[:, i]
+                slot[i] = next_item
+                next_item += 1
+            ret[done], steps[done] = 0.0, 0
+            run[0][:, done], run[1][:, done], run[2][:, done] = 0.0, np.inf, -np.inf
+            reset_seeds = [seeds[i % n_ep] if i < total else 0 for i in slot]
+            obs, _ = envs.reset(seed=reset_seeds, options={"reset_mask": done})
+            batch = None
+    finally:
+        envs.close()
+    return _result(returns, lengths, n_pol, n_ep, counts, stats, details)
+
+
+def _running_stats(n_envs: int, d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return (np.zeros((d, n_envs)), np.full((d, n_envs), np.inf), np.full((d, n_envs), -np.inf))
+
+
+def _result(returns, lengths, n_pol, n_ep, counts, stats, details) -> Rollout:
+    shape = (n_pol, n_ep)
+    out = Rollout(returns=returns.reshape(shape), lengths=lengths.reshape(shape))
+    if details:
+        d = stats[0].shape[1] if stats is not None else 0
+        out.state_sum, out.state_min, out.state_max = (
+            (s.reshape(shape + (d,)) for s in stats)
+            if stats is not None
+            else (np.zeros(shape + (0,)),) * 3
+        )
+        out.rule_counts = counts.reshape(n_pol, -1)
+    return out
