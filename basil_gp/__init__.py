@@ -4,6 +4,7 @@ __version__ = "0.1.0"
 
 from . import algorithms
 from .archive import AddStatus, ArchiveStats, MapElites
+from .engine import Evaluation, evaluate
 from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
 from .language import format_number, parse, unparse
 from .policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
@@ -12,6 +13,8 @@ from .toolbox import make_toolbox
 from .verify import Lint, VerifyReport, lints, simplify, verify
 
 __all__ = [
+    "Evaluation",
+    "evaluate",
     "Lint",
     "VerifyReport",
     "lints",

@@ -54,6 +54,15 @@ def run_simplify(args: argparse.Namespace) -> int:
     from .verify import simplify
 
     policy = load_policy(args.file, args.env)
+    if args.prune_unused:  # first, so that the report numbers the rules as the file does
+        from .explain import prune_unused
+
+        if args.env is None:
+            raise UsageError("--prune-unused runs episodes: give the task with --env ENV")
+        if args.episodes < 1:
+            raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+        policy, report = prune_unused(policy, args.env, episodes=args.episodes, seed=args.seed)
+        print(report.format(), file=sys.stderr)
     print(unparse(simplify(policy), task=args.env, names=args.names), end="")
     return 0
 
@@ -69,7 +78,14 @@ def run_eval(args: argparse.Namespace) -> int:
         raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
     spec = get_task(args.env)
     policy = load_policy(args.file, spec)
-    returns = evaluate([policy], spec, episodes=args.episodes, seed=args.seed)[0]
+    usage = None
+    if args.usage:
+        from .explain import rule_usage
+
+        usage = rule_usage(policy, spec, episodes=args.episodes, seed=args.seed)
+        returns = np.asarray(usage.returns)
+    else:
+        returns = evaluate([policy], spec, episodes=args.episodes, seed=args.seed)[0]
     mean = float(np.mean(returns))
     result = {
         "env": spec.id,
@@ -81,6 +97,8 @@ def run_eval(args: argparse.Namespace) -> int:
         "max": float(np.max(returns)),
         "solved": bool(spec.reward_threshold is not None and mean >= spec.reward_threshold),
     }
+    if usage is not None:
+        result["usage"] = usage.to_dict()
     if args.json:
         print(json.dumps(result))
         return 0
@@ -91,6 +109,9 @@ def run_eval(args: argparse.Namespace) -> int:
     print(f"min, max  {result['min']:.1f}, {result['max']:.1f}")
     mark = "yes" if result["solved"] else "no"
     print(f"solved    {mark} (reward threshold {spec.reward_threshold})")
+    if usage is not None:
+        print()
+        print(usage.format())
     return 0
 
 
@@ -254,6 +275,48 @@ def run_show(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- explain, render --------------------------------------------------------------------
+
+
+def _check_steps(steps: int | None) -> None:
+    if steps is not None and steps < 0:
+        raise UsageError(f"--steps must be at least 0, got {steps}")
+
+
+@command("explain")
+def run_explain(args: argparse.Namespace) -> int:
+    from .explain import trace
+    from .tasks import get_task
+
+    _check_steps(args.steps)
+    spec = get_task(args.env)
+    policy = load_policy(args.file, spec)
+    result = trace(policy, spec, seed=args.seed, steps=args.steps)
+    if args.json:
+        print(json.dumps(result.to_dict()))
+    else:
+        print(result.format(spec))
+    return 0
+
+
+@command("render")
+def run_render(args: argparse.Namespace) -> int:
+    from .render import render_gif
+    from .tasks import get_task
+
+    _check_steps(args.steps)
+    if args.fps <= 0:
+        raise UsageError(f"--fps must be positive, got {args.fps}")
+    spec = get_task(args.env)
+    policy = load_policy(args.file, spec)
+    result = render_gif(policy, spec, args.out, seed=args.seed, steps=args.steps, fps=args.fps)
+    print(
+        f"wrote {args.out}: {len(result.steps) + 1} frames, "
+        f"{len(result.steps)} steps, return {result.episode_return:g}"
+    )
+    return 0
+
+
 # -- the parser ------------------------------------------------------------------------
 
 
@@ -317,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=1000, help="number of episodes (1000)")
     p.add_argument("--seed", type=int, default=1_000_000, help="seed of episode 0 (1000000)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--usage", action="store_true", help="also count how often each rule fires")
 
     p = sub.add_parser("verify", help="check a policy file: round trip, task fit, lints")
     p.add_argument("file", help="policy file in the basil-gp language")
@@ -326,11 +390,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     p.add_argument("--env", help="Gymnasium task id (for names)")
     p.add_argument("--names", action="store_true", help="print variables and actions by name")
+    p.add_argument(
+        "--prune-unused",
+        dest="prune_unused",
+        action="store_true",
+        help="also drop rules that never fire in --episodes episodes (needs --env)",
+    )
+    p.add_argument("--episodes", type=int, default=1000, help="episodes for --prune-unused (1000)")
+    p.add_argument("--seed", type=int, default=1_000_000, help="seed of episode 0 (1000000)")
 
     p = sub.add_parser("export", help="export a policy as Python, JSON or Markdown")
     p.add_argument("file")
     p.add_argument("--format", choices=("python", "json", "markdown"), default="python")
     p.add_argument("--env", help="Gymnasium task id (for names)")
+
+    p = sub.add_parser("explain", help="trace one episode: state, rule fired, action, reward")
+    p.add_argument("file")
+    p.add_argument("--env", required=True, help="Gymnasium task id, e.g. CartPole-v1")
+    p.add_argument("--seed", type=int, default=0, help="seed of reset (0)")
+    p.add_argument("--steps", type=int, help="stop after N steps (the whole episode)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = sub.add_parser("render", help="an animated GIF of one episode, the firing rule lit")
+    p.add_argument("file")
+    p.add_argument("--env", required=True, help="Gymnasium task id, e.g. CartPole-v1")
+    p.add_argument("--out", default="episode.gif", help="GIF to write (episode.gif)")
+    p.add_argument("--seed", type=int, default=0, help="seed of reset (0)")
+    p.add_argument("--steps", type=int, help="stop after N steps (the whole episode)")
+    p.add_argument("--fps", type=int, default=30, help="frames per second (30)")
 
     p = sub.add_parser("show", help="the archive of a run, best first")
     p.add_argument("dir", help="a run directory written by 'basil evolve'")

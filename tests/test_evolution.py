@@ -1,0 +1,128 @@
+"""The BASIL toolbox and algorithm: DEAP compatibility, determinism, a real CartPole run."""
+
+from __future__ import annotations
+
+import pickle
+import random
+
+import numpy as np
+import pytest
+from deap import algorithms as deap_algorithms
+from deap import tools
+
+import basil_gp as bg
+from basil_gp.errors import ConfigError
+from basil_gp.evaluation import search_seeds, test_seeds
+
+
+def small_run(seed, ngen=6, **config):
+    tb = bg.make_toolbox("CartPole-v1", seed=seed, **config)
+    archive, log = bg.algorithms.basil(
+        tb.population(n=40), tb, tb.archive(), ngen=ngen, cxpb=0.5, mutpb=0.9, n_elites=10,
+        verbose=False, target=float("inf"),
+    )
+    return archive, log
+
+
+def test_fitness_is_mean_return_minus_lambda_predicates():
+    tb = bg.make_toolbox("CartPole-v1", seed=0, lam=2.0, episodes=7)
+    p = bg.parse("if s[2] > 0 and s[3] > 0 then 1 else 0")
+    tb.evaluate_population([p], 3)
+    returns = bg.evaluate([p], "CartPole-v1", seeds=search_seeds(0, 3, 7))
+    assert p.mean_return == pytest.approx(returns.mean())
+    assert p.fitness.values == (pytest.approx(returns.mean() - 2.0 * 2),)
+    assert p.n_episodes == 7
+
+
+def test_elites_accumulate_episodes_across_generations():
+    tb = bg.make_toolbox("CartPole-v1", seed=0, episodes=5)
+    p = bg.parse("if s[3] > 0 then 1 else 0")
+    tb.evaluate_population([p], 1)
+    tb.evaluate_population([p], 2)
+    both = np.concatenate([
+        bg.evaluate([p], "CartPole-v1", seeds=search_seeds(0, g, 5))[0] for g in (1, 2)
+    ])
+    assert p.n_episodes == 10
+    assert p.mean_return == pytest.approx(both.mean())
+
+
+def test_same_seed_same_archive_bit_for_bit():
+    a, log_a = small_run(11)
+    b, log_b = small_run(11)
+    assert a == b
+    assert [r["best"] for r in log_a] == [r["best"] for r in log_b]
+    c, _ = small_run(12)
+    assert c != a
+
+
+def test_deap_easimple_and_eamupluslambda_run_with_the_toolbox():
+    tb = bg.make_toolbox("CartPole-v1", seed=2)
+    random.seed(0)  # DEAP's own algorithms draw from the global random module
+    pop = tb.population(n=30)
+    hof = tools.HallOfFame(3)
+    stats = tools.Statistics(key=lambda ind: ind.fitness.values[0])
+    stats.register("max", np.max)
+    pop, log = deap_algorithms.eaSimple(pop, tb, cxpb=0.5, mutpb=0.3, ngen=4, stats=stats,
+                                        halloffame=hof, verbose=False)
+    assert len(pop) == 30 and len(log) == 5
+    assert all(ind.fitness.valid and tb.space.admits(ind) for ind in pop)
+    assert hof[0].fitness.values[0] >= log[0]["max"]
+    pop, log = deap_algorithms.eaMuPlusLambda(tb.population(n=20), tb, mu=20, lambda_=30,
+                                              cxpb=0.4, mutpb=0.5, ngen=3, verbose=False)
+    assert len(pop) == 20 and all(tb.space.admits(ind) for ind in pop)
+
+
+def test_archive_works_with_statistics_and_hall_of_fame_in_basil():
+    tb = bg.make_toolbox("CartPole-v1", seed=4)
+    stats = tools.Statistics(key=lambda ind: ind.fitness.values[0])
+    stats.register("max", np.max)
+    hof = tools.HallOfFame(1)
+    archive, log = bg.algorithms.basil(tb.population(n=30), tb, tb.archive(), ngen=3, cxpb=0.5,
+                                       mutpb=0.9, n_elites=8, stats=stats, halloffame=hof,
+                                       verbose=False, target=float("inf"))
+    assert "max" in log.header and log[-1]["max"] == archive.best.fitness.values[0]
+    assert hof[0] == archive.best
+    for key in ("gen", "nevals", "archive", "best", "return", "rules", "predicates", "val"):
+        assert key in log[0]
+
+
+def test_toolbox_and_population_pickle():
+    tb = bg.make_toolbox("MountainCar-v0", seed=1, descriptor="behaviour")
+    pop = tb.population(n=5)
+    tb.evaluate_population(pop, 1)
+    archive = tb.archive()
+    archive.update(pop)
+    assert pickle.loads(pickle.dumps(archive)) == archive
+    assert all(len(p.behaviour) == 2 for p in pop)
+    assert archive.labels == ("position", "velocity")
+
+
+def test_exact_rule_count_everywhere():
+    archive, _ = small_run(5, ngen=4, n_rules=2)
+    assert {len(e) for e in archive} == {2}
+
+
+def test_seed_population_from_text():
+    tb = bg.make_toolbox("CartPole-v1", seed=0)
+    pop = tb.seed_population(["if pole_angle > 0 then push_right else push_left"], 10)
+    assert pop[0] == bg.parse("if s[2] > 0 then 1 else 0")
+    assert len(pop) == 10 and all(tb.space.admits(p) for p in pop)
+
+
+def test_bad_settings_name_the_key():
+    with pytest.raises(ConfigError, match="unknown setting"):
+        bg.make_toolbox("CartPole-v1", populaton=3)
+    with pytest.raises(ConfigError, match="max_rules"):
+        bg.make_toolbox("CartPole-v1", max_rules=0)
+    with pytest.raises(ConfigError, match="descriptor"):
+        bg.make_toolbox("CartPole-v1", descriptor="colour")
+
+
+def test_short_cartpole_evolution_reaches_500_on_held_out_episodes():
+    tb = bg.make_toolbox("CartPole-v1", seed=0)
+    archive, log = bg.algorithms.basil(tb.population(n=100), tb, tb.archive(), ngen=40,
+                                       cxpb=0.5, mutpb=0.9, n_elites=25, verbose=False)
+    best = bg.algorithms.select_final(archive, tb)
+    held_out = bg.evaluate([best], "CartPole-v1", seeds=test_seeds(1000))[0]
+    assert held_out.mean() == 500.0, bg.unparse(best)
+    assert best.complexity <= 3
