@@ -213,7 +213,7 @@ def threshold_sets(
     Example:
         >>> sets = threshold_sets("CartPole-v1")
         >>> -0.02 in sets[2], -0.3 in sets[3]
-        True True
+        (True, True)
     """
     spec = get_task(task)
     if spec.ranges is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
-import doctest
+import importlib
 import itertools
 import math
 from pathlib import Path
@@ -13,7 +13,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import basil_gp.verify as verify_module
 from basil_gp.errors import PolicySyntaxError, TaskError
 from basil_gp.language import parse, unparse
 from basil_gp.policy import Policy, Predicate, Rule
@@ -487,12 +486,8 @@ def test_report_and_lint_types():
 # --- the module itself -------------------------------------------------------------------
 
 
-def test_doctests():
-    result = doctest.testmod(verify_module)
-    assert result.attempted > 0 and result.failed == 0
-
-
 def test_verify_module_imports_no_gymnasium():
+    verify_module = importlib.import_module("basil_gp.verify")
     tree = ast.parse(Path(verify_module.__file__).read_text(encoding="utf-8"))
     names = set()
     for node in ast.walk(tree):
