@@ -48,8 +48,9 @@ class CartPoleKernel:
     n_actions = 2
 
     def __init__(self, capacity: int):
-        self._buf = np.empty((6, capacity))
-        self._flag = np.empty(capacity, dtype=bool)
+        self._buf = np.empty((5, capacity))
+        self._rates = np.empty((4, capacity))  # x_dot, xacc, theta_dot, thetaacc
+        self._flags = np.empty((2, capacity), dtype=bool)
         m = exact_math()
         self._sin, self._cos = m.sin, m.cos
 
@@ -71,45 +72,47 @@ class CartPoleKernel:
     def step(self, s: np.ndarray, force: np.ndarray, obs: np.ndarray, term: np.ndarray) -> None:
         """Advance every environment one step in place; write observations and ends."""
         n = s.shape[1]
-        x, x_dot, theta, theta_dot = s
-        cos, sin, temp, acc, t1, t2 = (row[:n] for row in self._buf)
-        self._cos(theta, out=cos)
-        self._sin(theta, out=sin)
+        mul, add, sub, div = np.multiply, np.add, np.subtract, np.divide
+        cos, sin, t1, t2, temp = b = self._buf[:, :n]
+        rates, flags = self._rates[:, :n], self._flags[:, :n]
+        theta, theta_dot = s[2], s[3]
+        self._cos(theta, cos)
+        self._sin(theta, sin)
         # temp = (force + polemass_length * theta_dot**2 * sin) / total_mass
-        np.multiply(theta_dot, theta_dot, out=t1)
-        np.multiply(POLEMASS_LENGTH, t1, out=t1)
-        np.multiply(t1, sin, out=t1)
-        np.add(force, t1, out=t1)
-        np.divide(t1, TOTAL_MASS, out=temp)
+        mul(theta_dot, theta_dot, t1)
+        mul(_POLEMASS_LENGTH, t1, t1)
+        mul(t1, sin, t1)
+        add(force, t1, t1)
+        div(t1, _TOTAL_MASS, temp)
         # thetaacc = (g * sin - cos * temp) / (length * (4/3 - masspole * cos**2 / total_mass))
-        np.multiply(GRAVITY, sin, out=t1)
-        np.multiply(cos, temp, out=t2)
-        np.subtract(t1, t2, out=t1)
-        np.multiply(cos, cos, out=t2)
-        np.multiply(MASSPOLE, t2, out=t2)
-        np.divide(t2, TOTAL_MASS, out=t2)
-        np.subtract(4.0 / 3.0, t2, out=t2)
-        np.multiply(LENGTH, t2, out=t2)
-        np.divide(t1, t2, out=acc)  # thetaacc
+        mul(_GRAVITY, sin, t1)
+        mul(cos, temp, t2)
+        sub(t1, t2, t1)
+        mul(cos, cos, t2)
+        mul(_MASSPOLE, t2, t2)
+        div(t2, _TOTAL_MASS, t2)
+        sub(_FOUR_THIRDS, t2, t2)
+        mul(_LENGTH, t2, t2)
+        div(t1, t2, rates[3])
         # xacc = temp - polemass_length * thetaacc * cos / total_mass
-        np.multiply(POLEMASS_LENGTH, acc, out=t1)
-        np.multiply(t1, cos, out=t1)
-        np.divide(t1, TOTAL_MASS, out=t1)
-        np.subtract(temp, t1, out=temp)  # xacc
-        # Euler: each variable moves with the rate of the previous state
-        np.multiply(TAU, x_dot, out=t1)
-        np.add(x, t1, out=x)
-        np.multiply(TAU, temp, out=t1)
-        np.add(x_dot, t1, out=x_dot)
-        np.multiply(TAU, theta_dot, out=t1)
-        np.add(theta, t1, out=theta)
-        np.multiply(TAU, acc, out=t1)
-        np.add(theta_dot, t1, out=theta_dot)
+        mul(_POLEMASS_LENGTH, rates[3], t1)
+        mul(t1, cos, t1)
+        div(t1, _TOTAL_MASS, t1)
+        sub(temp, t1, rates[1])
+        # Euler, all four at once: s + tau * (x_dot, xacc, theta_dot, thetaacc)
+        rates[0::2] = s[1::2]
+        mul(_TAU, rates, rates)
+        add(s, rates, s)
         # terminated: x outside +-2.4 or theta outside +-12 degrees (|v| > c is exact)
-        np.abs(x, out=t1)
-        np.greater(t1, X_THRESHOLD, out=term)
-        np.abs(theta, out=t1)
-        flag = self._flag[:n]
-        np.greater(t1, THETA_THRESHOLD, out=flag)
-        np.logical_or(term, flag, out=term)
+        np.abs(s[0::2], b[2:4])
+        np.greater(b[2:4], _LIMITS, flags)
+        np.logical_or(flags[0], flags[1], term)
         obs[...] = s
+
+
+# 0-d arrays: NumPy takes them faster than Python floats, with the same float64 values.
+_POLEMASS_LENGTH, _TOTAL_MASS, _GRAVITY, _MASSPOLE, _LENGTH, _TAU = (
+    np.array(v) for v in (POLEMASS_LENGTH, TOTAL_MASS, GRAVITY, MASSPOLE, LENGTH, TAU)
+)
+_FOUR_THIRDS = np.array(4.0 / 3.0)
+_LIMITS = np.array([[X_THRESHOLD], [THETA_THRESHOLD]])

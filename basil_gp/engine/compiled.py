@@ -25,7 +25,7 @@ compiled population) means the fallback (``else``) fired. It is also the last co
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,7 +51,7 @@ def _round_down_f32(x: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         f = x.astype(np.float32)
         above = f.astype(np.float64) > x
-    f[above] = np.nextafter(f[above], np.float32(-np.inf))
+        f[above] = np.nextafter(f[above], np.float32(-np.inf))
     return f
 
 
@@ -101,6 +101,7 @@ class CompiledPolicies:
     slot_threshold: np.ndarray
     slot_rule: np.ndarray
     n_slots: np.ndarray
+    _layouts: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def n_policies(self) -> int:
@@ -232,6 +233,30 @@ def extend_observations(obs_t: np.ndarray) -> np.ndarray:
     return ext
 
 
+class _Layout:
+    """Per-policy ``[K, P]`` arrays of the decision, for one observation size and dtype."""
+
+    def __init__(self, compiled: CompiledPolicies, obs_dim: int, dtype: type):
+        greater, rule = compiled.slot_greater, compiled.slot_rule
+        signed = np.where(greater, compiled.slot_threshold, -compiled.slot_threshold)
+        threshold = _round_down_f32(signed) if dtype == np.float32 else signed
+        self.threshold = np.ascontiguousarray(threshold.T)
+        self.row = np.ascontiguousarray((compiled.slot_dim + obs_dim * ~greater).T)
+        r_max = compiled.max_rules
+        self.n_words = -(-r_max // WORD_BITS)
+        self.bit_dtype = np.uint8 if r_max <= 8 else np.uint16
+        live = np.arange(r_max)[None, :] < compiled.n_rules[:, None]  # [P, R]
+        self.bits, self.dead0 = [], []
+        for w in range(self.n_words):
+            lo = w * WORD_BITS
+            in_word = (rule >= lo) & (rule < lo + WORD_BITS)
+            bits = np.where(in_word, np.left_shift(1, np.clip(rule - lo, 0, None)), 0)
+            self.bits.append(np.ascontiguousarray(bits.T.astype(self.bit_dtype)))
+            pad = ~live[:, lo : lo + WORD_BITS]  # the rules a policy lacks are dead
+            dead0 = (pad * np.left_shift(1, np.arange(pad.shape[1]))).sum(axis=1)
+            self.dead0.append(dead0.astype(self.bit_dtype))
+
+
 class PolicyBatch:
     """The policies of a batch of environments, laid out to decide one step at a time.
 
@@ -258,35 +283,26 @@ class PolicyBatch:
         self.compiled = compiled
         self.policy_index = pidx = np.asarray(policy_index, dtype=np.intp)
         self.n = n = len(pidx)
-        self.obs_dim = obs_dim
         self.max_rules = r_max = compiled.max_rules
         self.rule_base = pidx * (r_max + 1)
-        k = int(compiled.n_slots[pidx].max(initial=0))
-        self.n_words = n_words = -(-r_max // WORD_BITS)
-        bit_dtype = np.uint8 if r_max <= 8 else np.uint16
-
-        def gather(per_policy: np.ndarray) -> np.ndarray:  # [P, K] -> [k, n]
-            return np.ascontiguousarray(per_policy[pidx, :k].T)
-
-        signed = np.where(compiled.slot_greater, compiled.slot_threshold, -compiled.slot_threshold)
-        self.threshold = gather(_round_down_f32(signed) if dtype == np.float32 else signed)
-        dsig = compiled.slot_dim + obs_dim * ~compiled.slot_greater
-        self.index = gather(dsig) * n + np.arange(n)  # flat index into the [2D, n] obs
-        rule = gather(compiled.slot_rule)
-        live = np.arange(r_max)[None, :] < compiled.n_rules[:, None]  # [P, R]
-        self.bits, self.dead0 = [], []
-        for w in range(n_words):
-            lo = w * WORD_BITS
-            in_word = (rule >= lo) & (rule < lo + WORD_BITS)
-            bits = np.where(in_word, np.left_shift(1, np.clip(rule - lo, 0, None)), 0)
-            self.bits.append(bits.astype(bit_dtype))
-            pad = ~live[pidx, lo : lo + WORD_BITS]  # rules a policy lacks are dead
-            weights = np.left_shift(1, np.arange(pad.shape[1]))
-            self.dead0.append((pad * weights).sum(axis=1).astype(bit_dtype))
+        key = (obs_dim, np.dtype(dtype).name)
+        layout = compiled._layouts.get(key)
+        if layout is None:
+            layout = compiled._layouts[key] = _Layout(compiled, obs_dim, dtype)
+        self.n_words = layout.n_words
+        k = int(compiled.n_slots.take(pidx).max(initial=0))
+        self.threshold = layout.threshold[:k].take(pidx, axis=1)
+        self.index = layout.row[:k].take(pidx, axis=1)  # flat index into the [2D, n] obs
+        self.index *= n
+        self.index += np.arange(n)
+        self._kill = []  # per word: [k + 1, n], the last row the rules a policy lacks
+        for w in range(self.n_words):
+            kill = np.empty((k + 1, n), dtype=layout.bit_dtype)
+            kill[k] = layout.dead0[w].take(pidx)
+            self._kill.append((layout.bits[w][:k].take(pidx, axis=1), kill, kill[:k]))
         self._values = np.empty((k, n), dtype=dtype)
-        self._ok = np.empty((k, n), dtype=bool)
-        self._kill = np.empty((k, n), dtype=bit_dtype)
-        self._dead = np.empty(n, dtype=bit_dtype)
+        self._false = np.empty((k, n), dtype=bool)
+        self._dead = np.empty(n, dtype=layout.bit_dtype)
         self._rules = np.empty(n, dtype=np.uint8)
 
     def decide(self, obs_ext: np.ndarray) -> np.ndarray:
@@ -299,10 +315,12 @@ class PolicyBatch:
             An unsigned integer array, reused by the next call (copy it to keep it).
         """
         if self.n_words == 0:
-            return np.zeros(self.n, dtype=np.intp)
-        np.take(obs_ext.reshape(-1), self.index, out=self._values, mode="wrap")
-        np.greater(self._values, self.threshold, out=self._ok)
-        np.logical_not(self._ok, out=self._ok)
+            self._rules[...] = 0
+            return self._rules
+        values, false = self._values, self._false
+        obs_ext.reshape(-1).take(self.index, 0, values, "wrap")
+        np.greater(values, self.threshold, false)
+        np.logical_not(false, false)
         if self.n_words == 1:
             return self._first_alive(0)
         rules = np.full(self.n, self.max_rules, dtype=np.intp)
@@ -313,7 +331,7 @@ class PolicyBatch:
         return rules
 
     def _first_alive(self, w: int) -> np.ndarray:
-        np.multiply(self.bits[w], self._ok, out=self._kill)
-        np.bitwise_or.reduce(self._kill, axis=0, out=self._dead)
-        np.bitwise_or(self._dead, self.dead0[w], out=self._dead)
-        return _FIRST_ZERO.take(self._dead, out=self._rules)
+        bits, kill, kill_slots = self._kill[w]
+        np.multiply(bits, self._false, kill_slots)
+        np.bitwise_or.reduce(kill, 0, None, self._dead)
+        return _FIRST_ZERO.take(self._dead, 0, self._rules, "wrap")
