@@ -173,9 +173,12 @@ def evolve(
     return result
 
 
+DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 40}
+
+
 def _default_patience(spec) -> int | None:
     """Generations without progress before stopping (none where a target exists)."""
-    return None if spec.max_return is not None else 60
+    return None if spec.max_return is not None else DEFAULT_PATIENCE.get(spec.id, 60)
 
 
 def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
@@ -262,7 +265,7 @@ def summary_lines(result: RunResult) -> list[str]:
     best = result.best
     solved = spec.reward_threshold is not None and result.test_mean >= spec.reward_threshold
     return [
-        f"best policy ({best.n_rules} rules, {best.complexity} predicates):",
+        f"best policy ({_plural(best.n_rules, 'rule')}, {_plural(best.complexity, 'predicate')}):",
         "",
         *("    " + line for line in unparse(best, spec, names=True).splitlines()),
         "",
@@ -272,6 +275,10 @@ def summary_lines(result: RunResult) -> list[str]:
         f"search        {result.generations} generations in {result.wall_time:.1f} s",
         f"written to    {result.out}/",
     ]
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
 def report_markdown(result: RunResult) -> str:

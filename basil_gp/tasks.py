@@ -26,7 +26,7 @@ _KNOWN: dict[str, dict] = {
     "MountainCar-v0": dict(
         obs_names=("position", "velocity"),
         action_names=("accelerate_left", "dont_accelerate", "accelerate_right"),
-        ranges=((-1.2, 0.6, 0.1), (-0.07, 0.07, 0.01)),
+        ranges=((-1.2, 0.6, 0.05), (-0.07, 0.07, 0.0025)),
         max_return=None,
     ),
     "Acrobot-v1": dict(

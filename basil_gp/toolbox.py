@@ -22,7 +22,7 @@ from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 # them can be overridden by a keyword of make_toolbox.
 TASK_DEFAULTS: dict[str, dict] = {
     "CartPole-v1": dict(max_rules=2, lam=1.0),
-    "MountainCar-v0": dict(max_rules=3, lam=0.5),
+    "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3),
     "Acrobot-v1": dict(max_rules=5, lam=0.25),
 }
 BASE_DEFAULTS = dict(
