@@ -45,7 +45,8 @@ def thresholds(draw, pool):
 @st.composite
 def batches(draw, max_rules=5):
     n = draw(st.integers(1, 30))
-    obs = draw(hnp.arrays(np.float32, (n, D), elements=st.one_of(f32, st.sampled_from(edge_values))))
+    values = st.one_of(f32, st.sampled_from(edge_values))
+    obs = draw(hnp.arrays(np.float32, (n, D), elements=values))
     pool = [float(v) for v in obs.ravel() if np.isfinite(v)]
     policies = []
     for _ in range(draw(st.integers(1, 6))):
@@ -107,7 +108,8 @@ def test_threshold_between_float32_values_compares_exactly():
     p = Policy([Rule((Predicate(0, ">", t),), 1)], fallback=0)
     q = Policy([Rule((Predicate(0, "<", t),), 1)], fallback=0)
     a, _ = compile_policies([p, q]).act(np.repeat(obs, 2, 0), [0, 1, 0, 1])
-    assert a.tolist() == [1, 0, 0, 1] == [p.act(obs[0]), q.act(obs[0]), p.act(obs[1]), q.act(obs[1])]
+    want = [p.act(obs[0]), q.act(obs[0]), p.act(obs[1]), q.act(obs[1])]
+    assert a.tolist() == [1, 0, 0, 1] == want
 
 
 def test_nan_observation_fails_every_predicate():
@@ -124,7 +126,8 @@ def test_compile_shapes_and_masks():
     assert c.predicate_mask.tolist() == [[[True, False], [True, True]], [[False] * 2] * 2]
     assert c.rule_mask.tolist() == [[True, True], [False, False]]
     assert c.actions.tolist() == [[2, 0], [2, 2]] and c.fallback.tolist() == [1, 2]
-    assert c.thresholds[0, 1].tolist() == [0.0, 1.5] and c.is_greater[0, 1].tolist() == [False, True]
+    assert c.thresholds[0, 1].tolist() == [0.0, 1.5]
+    assert c.is_greater[0, 1].tolist() == [False, True]
     assert c.action_table().tolist() == [[2, 0, 1], [2, 2, 2]]
     assert c.min_obs_dim == 4 and c.max_rules == 2 and c.max_slots == 3
     with pytest.raises(ValueError):

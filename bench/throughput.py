@@ -1,0 +1,102 @@
+"""Environment steps per second: ``basil_gp.engine.evaluate`` vs a plain Gymnasium loop.
+
+On one core (BLAS/OpenMP threads pinned to 1 before NumPy loads), for each native task:
+the engine runs 200 random 1-5-rule policies x 100 episodes in one call; the plain loop
+(``gymnasium.make`` + ``env.step`` + ``Policy.act``) runs the same policies on the first
+3 of those seeds. Figures are medians of several repeats, side by side in one run.
+
+    env -u OPENBLAS_CORETYPE python bench/throughput.py [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_var] = "1"
+
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from policies import random_policies  # noqa: E402
+
+from basil_gp.engine import evaluate, starts  # noqa: E402
+
+TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
+SEED = 1_000_000
+
+
+def cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def engine_rate(policies, task, episodes, repeats) -> tuple[float, int]:
+    rates = []
+    for _ in range(repeats):
+        starts._start.cache_clear()  # count Gymnasium's resets too
+        t = time.perf_counter()
+        result = evaluate(policies, task, episodes=episodes, seed=SEED, details=True)
+        dt = time.perf_counter() - t
+        rates.append(result.lengths.sum() / dt)
+    return statistics.median(rates), int(result.lengths.sum())
+
+
+def gym_rate(policies, task, episodes, repeats) -> tuple[float, int]:
+    env = gym.make(task)
+    rates = []
+    for _ in range(repeats):
+        n = 0
+        t = time.perf_counter()
+        for policy in policies:
+            for i in range(episodes):
+                obs, _ = env.reset(seed=SEED + i)
+                while True:
+                    obs, _, terminated, truncated, _ = env.step(policy.act(obs))
+                    n += 1
+                    if terminated or truncated:
+                        break
+        rates.append(n / (time.perf_counter() - t))
+    return statistics.median(rates), n
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--policies", type=int, default=200)
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--gym-episodes", type=int, default=3)
+    args = parser.parse_args()
+    env_prefix = "" if "OPENBLAS_CORETYPE" in os.environ else "env -u OPENBLAS_CORETYPE "
+    print("command:", env_prefix + " ".join(["python"] + sys.argv))
+    print(f"machine: {cpu_model()}, {os.cpu_count()} logical cores (1 used); "
+          f"Python {platform.python_version()}, NumPy {np.__version__}, "
+          f"Gymnasium {gym.__version__}")
+    print(f"batch: {args.policies} random policies (1-5 rules, 1-3 predicates) x "
+          f"{args.episodes} episodes for the engine, x {args.gym_episodes} for the loop; "
+          f"median of {args.repeats} (engine) / 3 (loop) repeats")
+    print(f"{'task':16s}{'engine steps/s':>16s}{'gym steps/s':>14s}{'ratio':>9s}"
+          f"{'engine steps':>14s}{'gym steps':>11s}")
+    for task in TASKS:
+        policies = random_policies(task, args.policies, seed=1)
+        e_rate, e_steps = engine_rate(policies, task, args.episodes, args.repeats)
+        g_rate, g_steps = gym_rate(policies, task, args.gym_episodes, 3)
+        print(f"{task:16s}{e_rate:16,.0f}{g_rate:14,.0f}{e_rate / g_rate:9.0f}"
+              f"{e_steps:14,d}{g_steps:11,d}")
+
+
+if __name__ == "__main__":
+    main()
