@@ -23,6 +23,7 @@ from .errors import BasilError
 from .evaluation import test_seeds
 from .io import write_atomic
 from .language import unparse
+from .parallel import chunk_size_for, n_workers
 from .policy import Policy
 from .tasks import get_task
 from .toolbox import make_toolbox
@@ -91,7 +92,10 @@ def evolve(
         state = None
     config.check()
     spec = get_task(config.env)
-    toolbox = make_toolbox(spec, seed=config.seed, map=map, **config.toolbox_settings())
+    chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
+    toolbox = make_toolbox(
+        spec, seed=config.seed, map=map, chunk_size=chunk_size, **config.toolbox_settings()
+    )
     if state is None:
         population = _initial_population(config, toolbox)
         archive, logbook, start = toolbox.archive(), None, 1
