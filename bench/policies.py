@@ -52,3 +52,29 @@ HAND_WRITTEN = {
         _p([([(4, ">", 0.0)], 0)], 2),
     ],
 }
+
+
+def evolved_like(task: str, n: int, seed: int = 0) -> list[Policy]:
+    """``n`` variants of the hand-written policies, as a population after some search has.
+
+    Each variant takes a hand-written policy, moves every threshold by up to two steps of
+    the task's threshold set, and inserts 0-3 random rules at random places.
+    """
+    rng = np.random.default_rng(seed)
+    sets = threshold_sets(task)
+    out = []
+    for _ in range(n):
+        base = HAND_WRITTEN[task][rng.integers(len(HAND_WRITTEN[task]))]
+        rules = []
+        for rule in base:
+            preds = []
+            for p in rule.predicates:
+                grid = np.asarray(sets[p.dim])
+                i = int(np.abs(grid - p.threshold).argmin() + rng.integers(-2, 3))
+                preds.append(Predicate(p.dim, p.op, float(grid[np.clip(i, 0, len(grid) - 1)])))
+            rules.append(Rule(tuple(preds), rule.action))
+        for _ in range(rng.integers(0, 4)):
+            extra = random_policy(task, rng, max_rules=1)[0]
+            rules.insert(int(rng.integers(len(rules) + 1)), extra)
+        out.append(Policy(rules, fallback=base.fallback))
+    return out

@@ -186,36 +186,52 @@ def compile_policies(policies: Sequence[Policy] | Policy) -> CompiledPolicies:
         policies = [policies]
     policies = list(policies)
     n = len(policies)
-    r_max = max((len(p) for p in policies), default=0)
-    m_max = max((len(r.predicates) for p in policies for r in p), default=0)
-    k_max = max((sum(len(r.predicates) for r in p) for p in policies), default=0)
-    dims = np.zeros((n, r_max, m_max), dtype=np.intp)
-    greater = np.zeros((n, r_max, m_max), dtype=bool)
-    thresholds = np.zeros((n, r_max, m_max), dtype=np.float64)
-    pmask = np.zeros((n, r_max, m_max), dtype=bool)
-    rmask = np.zeros((n, r_max), dtype=bool)
-    fallback = np.array([p.fallback for p in policies], dtype=np.intp)
-    actions = np.repeat(fallback[:, None], r_max, axis=1)
-    slot_dim = np.zeros((n, k_max), dtype=np.intp)
-    slot_greater = np.ones((n, k_max), dtype=bool)
-    slot_threshold = np.zeros((n, k_max), dtype=np.float64)
-    slot_rule = np.full((n, k_max), -1, dtype=np.intp)
-    n_slots = np.zeros(n, dtype=np.intp)
+    # one flat record per predicate: (policy, rule, position in rule, slot); then scatter
+    pol, rul, pos, slot, dim, gt, thr, rule_pol, rule_idx, rule_act = ([] for _ in range(10))
+    n_slots = []
     for i, policy in enumerate(policies):
         k = 0
         for j, rule in enumerate(policy):
-            rmask[i, j] = True
-            actions[i, j] = rule.action
+            rule_pol.append(i)
+            rule_idx.append(j)
+            rule_act.append(rule.action)
             for m, pred in enumerate(rule.predicates):
-                dims[i, j, m] = slot_dim[i, k] = pred.dim
-                greater[i, j, m] = slot_greater[i, k] = pred.op == ">"
-                thresholds[i, j, m] = slot_threshold[i, k] = pred.threshold
-                pmask[i, j, m] = True
-                slot_rule[i, k] = j
+                pol.append(i)
+                rul.append(j)
+                pos.append(m)
+                slot.append(k)
+                dim.append(pred.dim)
+                gt.append(pred.op == ">")
+                thr.append(pred.threshold)
                 k += 1
-        n_slots[i] = k
-    arrays = (dims, greater, thresholds, pmask, rmask, actions, fallback)
-    arrays += (rmask.sum(axis=1), slot_dim, slot_greater, slot_threshold, slot_rule, n_slots)
+        n_slots.append(k)
+    r_max = max(rule_idx, default=-1) + 1
+    m_max = max(pos, default=-1) + 1
+    k_max = max(n_slots, default=0)
+    index3, index2 = (pol, rul, pos), (pol, slot)
+    dims = np.zeros((n, r_max, m_max), dtype=np.intp)
+    dims[index3] = dim
+    greater = np.zeros((n, r_max, m_max), dtype=bool)
+    greater[index3] = gt
+    thresholds = np.zeros((n, r_max, m_max), dtype=np.float64)
+    thresholds[index3] = thr
+    pmask = np.zeros((n, r_max, m_max), dtype=bool)
+    pmask[index3] = True
+    rmask = np.zeros((n, r_max), dtype=bool)
+    rmask[rule_pol, rule_idx] = True
+    fallback = np.array([p.fallback for p in policies], dtype=np.intp)
+    actions = np.repeat(fallback[:, None], r_max, axis=1)
+    actions[rule_pol, rule_idx] = rule_act
+    slot_dim = np.zeros((n, k_max), dtype=np.intp)
+    slot_dim[index2] = dim
+    slot_greater = np.ones((n, k_max), dtype=bool)
+    slot_greater[index2] = gt
+    slot_threshold = np.zeros((n, k_max), dtype=np.float64)
+    slot_threshold[index2] = thr
+    slot_rule = np.full((n, k_max), -1, dtype=np.intp)
+    slot_rule[index2] = rul
+    arrays = (dims, greater, thresholds, pmask, rmask, actions, fallback, rmask.sum(axis=1))
+    arrays += (slot_dim, slot_greater, slot_threshold, slot_rule, np.array(n_slots, np.intp))
     return CompiledPolicies(*(_frozen(a) for a in arrays))
 
 
@@ -260,9 +276,12 @@ class _Layout:
 class PolicyBatch:
     """The policies of a batch of environments, laid out to decide one step at a time.
 
-    Built once per batch (and again whenever the batch changes); :meth:`decide` is the
-    per-step call. The observations it reads are the *extended* ``[2D, B]`` array of
-    :func:`extend_observations`, in the dtype given here (float32 or float64).
+    Built once per batch; :meth:`assign` gives some environments new policies;
+    :meth:`decide` is the per-step call. The observations it reads are the *extended*
+    ``[2D, B]`` array of :func:`extend_observations`, in the dtype given here (float32 or
+    float64). With ``finite=True`` the caller promises observations are never NaN (true
+    of running native kernels), which saves an operation per predicate; NaN would then
+    satisfy ``<`` and ``>`` predicates, unlike :meth:`Policy.act`.
 
     Example:
         >>> from basil_gp.policy import Policy, Predicate, Rule
@@ -279,18 +298,29 @@ class PolicyBatch:
         policy_index: np.ndarray,
         obs_dim: int,
         dtype: type = np.float32,
+        *,
+        finite: bool = False,
+        min_slots: int = 0,
     ):
         self.compiled = compiled
-        self.policy_index = pidx = np.asarray(policy_index, dtype=np.intp)
-        self.n = n = len(pidx)
-        self.max_rules = r_max = compiled.max_rules
-        self.rule_base = pidx * (r_max + 1)
+        self.policy_index = np.array(policy_index, dtype=np.intp)
+        self.n = len(self.policy_index)
+        self.max_rules = compiled.max_rules
+        self.rule_base = self.policy_index * (self.max_rules + 1)
+        self.finite = finite  # observations are never NaN: one comparison per slot suffices
         key = (obs_dim, np.dtype(dtype).name)
         layout = compiled._layouts.get(key)
         if layout is None:
             layout = compiled._layouts[key] = _Layout(compiled, obs_dim, dtype)
+        self._layout = layout
         self.n_words = layout.n_words
-        k = int(compiled.n_slots.take(pidx).max(initial=0))
+        self._dtype = dtype
+        k = int(compiled.n_slots.take(self.policy_index).max(initial=0))
+        self._build(min(max(k, min_slots), compiled.max_slots))
+
+    def _build(self, k: int) -> None:
+        layout, pidx, n = self._layout, self.policy_index, self.n
+        self.k = k
         self.threshold = layout.threshold[:k].take(pidx, axis=1)
         self.index = layout.row[:k].take(pidx, axis=1)  # flat index into the [2D, n] obs
         self.index *= n
@@ -300,10 +330,43 @@ class PolicyBatch:
             kill = np.empty((k + 1, n), dtype=layout.bit_dtype)
             kill[k] = layout.dead0[w].take(pidx)
             self._kill.append((layout.bits[w][:k].take(pidx, axis=1), kill, kill[:k]))
-        self._values = np.empty((k, n), dtype=dtype)
+        self._values = np.empty((k, n), dtype=self._dtype)
         self._false = np.empty((k, n), dtype=bool)
         self._dead = np.empty(n, dtype=layout.bit_dtype)
         self._rules = np.empty(n, dtype=np.uint8)
+
+    def assign(self, slots: np.ndarray, policy_index: np.ndarray, *, reserve: int = 0) -> None:
+        """Give environments ``slots`` new policies (their columns only are rewritten).
+
+        If the new policies have more predicates than the layout holds, it is rebuilt
+        with room for at least ``reserve`` predicates (to rebuild less often).
+
+        Example:
+            >>> from basil_gp.policy import Policy, Predicate, Rule
+            >>> p = Policy([Rule((Predicate(0, ">", 0.0),), 1)], 0)
+            >>> c = compile_policies([Policy([], 0), p])
+            >>> batch = PolicyBatch(c, np.array([0, 0]), obs_dim=1)
+            >>> batch.assign(np.array([1]), np.array([1]))
+            >>> batch.decide(extend_observations(np.array([[1.0, 1.0]], np.float32))).tolist()
+            [1, 0]
+        """
+        slots = np.asarray(slots, dtype=np.intp)
+        pidx = np.asarray(policy_index, dtype=np.intp)
+        self.policy_index[slots] = pidx
+        self.rule_base[slots] = pidx * (self.max_rules + 1)
+        k_new = int(self.compiled.n_slots.take(pidx).max(initial=0))
+        if k_new > self.k:
+            self._build(min(max(k_new, reserve), self.compiled.max_slots))
+            return
+        layout, k = self._layout, self.k
+        self.threshold[:, slots] = layout.threshold[:k].take(pidx, axis=1)
+        index = layout.row[:k].take(pidx, axis=1)
+        index *= self.n
+        index += slots
+        self.index[:, slots] = index
+        for w, (bits, kill, _) in enumerate(self._kill):
+            bits[:, slots] = layout.bits[w][:k].take(pidx, axis=1)
+            kill[k, slots] = layout.dead0[w].take(pidx)
 
     def decide(self, obs_ext: np.ndarray) -> np.ndarray:
         """The firing rule index ``[n]`` of every environment (``max_rules``: fallback).
@@ -319,8 +382,11 @@ class PolicyBatch:
             return self._rules
         values, false = self._values, self._false
         obs_ext.reshape(-1).take(self.index, 0, values, "wrap")
-        np.greater(values, self.threshold, false)
-        np.logical_not(false, false)
+        if self.finite:
+            np.less_equal(values, self.threshold, false)
+        else:
+            np.greater(values, self.threshold, false)
+            np.logical_not(false, false)
         if self.n_words == 1:
             return self._first_alive(0)
         rules = np.full(self.n, self.max_rules, dtype=np.intp)

@@ -1,16 +1,17 @@
 """The batched rollout loop of the native kernels.
 
 All policies x episodes are one queue of environments. Up to ``capacity`` of them run
-side by side as whole arrays (one row per state variable); every few steps the finished
-ones are dropped (compaction) and the free places refilled from the queue, so the arrays
-stay full and short-lived episodes cost no masked work. The queue is ordered by policy
-size, so the environments running together have similar predicate counts and the
-per-step decision pads little.
+side by side as whole arrays (one column per environment, one row per state variable).
+Every few steps the slots of finished episodes are handed the next queued ones, column
+by column, so the arrays stay full without being rebuilt; once the queue is empty they
+shrink to the running environments whenever half have ended. The queue is ordered by
+policy size, so the environments running together have similar predicate counts and
+the per-step decision pads little.
 
 An episode ends when the kernel reports termination or after ``max_steps`` steps (the
-``TimeLimit`` of the registered spec). Environments that ended keep being stepped until
-the next compaction; their counters are frozen, so this wastes a little work but changes
-no result.
+``TimeLimit`` of the registered spec). An environment that ended keeps being stepped
+until its slot is reused or dropped; its counters are frozen, so this wastes a little
+work but changes no result.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 
 from .acrobot import AcrobotKernel
 from .cartpole import CartPoleKernel
-from .compiled import CompiledPolicies, PolicyBatch, extend_observations
+from .compiled import CompiledPolicies, PolicyBatch
 from .mountain_car import MountainCarKernel
 from .starts import start_states
 
@@ -32,7 +33,7 @@ KERNELS = {
     "Acrobot-v1": AcrobotKernel,
 }
 CHECK_EVERY = 2  # steps between looks at how many environments ended
-COMPACT_FRACTION = 8  # compact once 1/8 of the running environments ended
+REFILL_FRACTION = 16  # refill once 1/16 of the slots are free
 
 
 @dataclass
@@ -75,29 +76,29 @@ def native_kernel(task_id: str):
 class _Stats:
     """Per-environment sums, minima and maxima of the observations acted on."""
 
-    def __init__(self, n_items: int, obs_dim: int, n_counts: int):
+    def __init__(self, n_items: int, obs_dim: int, n_counts: int, n_slots: int):
         self.sum = np.zeros((n_items, obs_dim))
         self.min = np.full((n_items, obs_dim), np.inf, dtype=np.float32)
         self.max = np.full((n_items, obs_dim), -np.inf, dtype=np.float32)
         self.counts = np.zeros(n_counts, dtype=np.int64)
-        self.run_sum = np.zeros((obs_dim, 0))
-        self.run_min = np.zeros((obs_dim, 0), dtype=np.float32)
-        self.run_max = np.zeros((obs_dim, 0), dtype=np.float32)
+        self.run_sum = np.zeros((obs_dim, n_slots))
+        self.run_min = np.full((obs_dim, n_slots), np.inf, dtype=np.float32)
+        self.run_max = np.full((obs_dim, n_slots), -np.inf, dtype=np.float32)
 
     def retire(self, items: np.ndarray, done: np.ndarray) -> None:
         self.sum[items] = self.run_sum[:, done].T
         self.min[items] = self.run_min[:, done].T
         self.max[items] = self.run_max[:, done].T
 
-    def regroup(self, keep: np.ndarray, n_new: int) -> None:
-        d = self.run_sum.shape[0]
-        self.run_sum = np.concatenate([self.run_sum[:, keep], np.zeros((d, n_new))], axis=1)
-        self.run_min = np.concatenate(
-            [self.run_min[:, keep], np.full((d, n_new), np.inf, np.float32)], axis=1
-        )
-        self.run_max = np.concatenate(
-            [self.run_max[:, keep], np.full((d, n_new), -np.inf, np.float32)], axis=1
-        )
+    def reset(self, slots: np.ndarray) -> None:
+        self.run_sum[:, slots] = 0.0
+        self.run_min[:, slots] = np.inf
+        self.run_max[:, slots] = -np.inf
+
+    def shrink(self, keep: np.ndarray) -> None:
+        self.run_sum = np.ascontiguousarray(self.run_sum[:, keep])
+        self.run_min = np.ascontiguousarray(self.run_min[:, keep])
+        self.run_max = np.ascontiguousarray(self.run_max[:, keep])
 
     def record(self, obs: np.ndarray, counted: np.ndarray, flat_rules: np.ndarray) -> None:
         np.add(self.run_sum, obs, out=self.run_sum, where=counted)
@@ -127,75 +128,108 @@ def rollout_native(
     """
     n_pol, n_ep = compiled.n_policies, len(seeds)
     total = n_pol * n_ep
-    kernel = kernel_cls(max(1, min(capacity, total)))
+    if total == 0:
+        return _result(kernel_cls, compiled, np.zeros(0, np.int64), np.zeros(0, bool), None,
+                       n_pol, n_ep)
+    n = max(1, min(capacity, total))
+    kernel = kernel_cls(n)
     raw, first_obs = start_states(task_id, seeds)
     start = kernel.load(raw)
     first_obs = first_obs.astype(np.float32)
     d = kernel.obs_dim
     table = kernel.action_values()[compiled.action_table()].ravel()
-    queue = np.argsort(np.repeat(compiled.n_slots, n_ep), kind="stable")
+    queue = np.argsort(np.repeat(compiled.n_slots, n_ep), kind="stable")  # small K first
+    queue_k = compiled.n_slots[queue // n_ep]  # ascending
     lengths = np.zeros(total, dtype=np.int64)
     terminated = np.zeros(total, dtype=bool)
-    stats = _Stats(total, d, n_pol * (compiled.max_rules + 1)) if details else None
+    stats = _Stats(total, d, n_pol * (compiled.max_rules + 1), n) if details else None
 
-    items = np.zeros(0, dtype=np.intp)
-    state = np.zeros((start.shape[0], 0))
-    obs = np.zeros((2 * d, 0), dtype=np.float32)
-    steps = np.zeros(0, dtype=np.int32)
-    alive = np.zeros(0, dtype=bool)
-    pos, t, rebuild = 0, 0, True
+    # Every slot (column) holds one environment; a finished one's slot gets the next
+    # queued episode. Once the queue is empty, the arrays shrink to the running ones.
+    items = queue[:n].copy()
+    pos = n
+    episode = items % n_ep
+    state = np.ascontiguousarray(start[:, episode])
+    obs = np.empty((2 * d, n), dtype=np.float32)  # [s, -s]; -s is filled before each step
+    obs[:d] = first_obs[:, episode]
+    steps = np.zeros(n, dtype=np.int32)
+    alive = np.ones(n, dtype=bool)
+    batch = PolicyBatch(compiled, items // n_ep, d, finite=True, min_slots=queue_k[n - 1])
+    add, greater, less, negative = np.add, np.greater, np.less, np.negative
+    t = 0
     with np.errstate(all="ignore"):  # ended environments may drift out of range
         while True:
-            if rebuild:
-                done = ~alive | (steps >= max_steps)
-                finished = items[done]
-                lengths[finished] = np.minimum(steps[done], max_steps)
-                terminated[finished] = ~alive[done] & (steps[done] <= max_steps)
+            obs_pos, obs_neg = obs[:d], obs[d:]
+            term, running = np.empty(n, bool), np.empty(n, bool)
+            flat, value = np.empty(n, np.intp), np.empty(n)
+            limit = np.array(max_steps, dtype=np.int32)
+            while True:
+                negative(obs_pos, obs_neg)
+                rules = batch.decide(obs)
+                add(batch.rule_base, rules, flat)
+                table.take(flat, 0, value, "wrap")
                 if stats is not None:
-                    stats.retire(finished, done)
-                keep = ~done
-                new = queue[pos : pos + capacity - int(keep.sum())]
-                pos += len(new)
-                if not keep.any() and not len(new):
+                    less(steps, limit, running)
+                    np.logical_and(running, alive, running)
+                    stats.record(obs_pos, running, flat)
+                kernel.step(state, value, obs_pos, term)
+                add(steps, alive, steps)
+                greater(alive, term, alive)  # alive and not terminated
+                t += 1
+                if t % CHECK_EVERY:
+                    continue
+                less(steps, limit, running)
+                np.logical_and(running, alive, running)
+                n_running = int(np.count_nonzero(running))
+                if pos < total:
+                    if (n - n_running) * REFILL_FRACTION >= n:
+                        break
+                elif n_running * 2 <= n:
                     break
-                episode = new % n_ep
-                items = np.concatenate([items[keep], new])
-                state = np.concatenate([state[:, keep], start[:, episode]], axis=1)
-                obs = extend_observations(
-                    np.concatenate([obs[:d, keep], first_obs[:, episode]], axis=1)
-                )
-                steps = np.concatenate([steps[keep], np.zeros(len(new), np.int32)])
-                alive = np.concatenate([alive[keep], np.ones(len(new), bool)])
-                if stats is not None:
-                    stats.regroup(keep, len(new))
-                batch = PolicyBatch(compiled, items // n_ep, d)
-                n = len(items)
-                term, running = np.empty(n, bool), np.empty(n, bool)
-                flat, value = np.empty(n, np.intp), np.empty(n)
-                rebuild = False
-            rules = batch.decide(obs)
-            np.add(batch.rule_base, rules, out=flat)
-            np.take(table, flat, out=value)
+            # retire the finished environments
+            done = ~running & (items >= 0)
+            finished = items[done]
+            lengths[finished] = np.minimum(steps[done], max_steps)
+            terminated[finished] = ~alive[done] & (steps[done] <= max_steps)
             if stats is not None:
-                np.less(steps, max_steps, out=running)
-                np.logical_and(running, alive, out=running)
-                stats.record(obs[:d], running, flat)
-            kernel.step(state, value, obs[:d], term)
-            np.negative(obs[:d], out=obs[d:])
-            np.add(steps, alive, out=steps)
-            np.greater(alive, term, out=alive)  # alive and not terminated
-            t += 1
-            if t % CHECK_EVERY == 0:
-                np.less(steps, max_steps, out=running)
-                np.logical_and(running, alive, out=running)
-                n_done = n - int(np.count_nonzero(running))
-                rebuild = n_done * COMPACT_FRACTION >= n
+                stats.retire(finished, done)
+            items[done] = -1
+            if pos < total:  # refill the free slots from the queue
+                free = np.flatnonzero(~running)
+                new = queue[pos : pos + len(free)]
+                pos += len(new)
+                slots = free[: len(new)]
+                episode = new % n_ep
+                items[slots] = new
+                state[:, slots] = start[:, episode]
+                obs[:d, slots] = first_obs[:, episode]
+                steps[slots] = 0
+                alive[slots] = True
+                batch.assign(slots, new // n_ep, reserve=queue_k[min(pos + n, total) - 1])
+                if stats is not None:
+                    stats.reset(slots)
+                continue
+            if n_running == 0:
+                break
+            keep = running  # shrink to the running environments
+            n = n_running
+            items, steps, alive = items[keep], steps[keep], alive[keep]
+            state = np.ascontiguousarray(state[:, keep])
+            obs = np.ascontiguousarray(obs[:, keep])
+            batch = PolicyBatch(compiled, items // n_ep, d, finite=True)
+            if stats is not None:
+                stats.shrink(keep)
+    return _result(kernel_cls, compiled, lengths, terminated, stats, n_pol, n_ep)
+
+
+def _result(kernel_cls, compiled, lengths, terminated, stats, n_pol, n_ep) -> Rollout:
     shape = (n_pol, n_ep)
     out = Rollout(
-        returns=kernel.returns(lengths, terminated).reshape(shape),
+        returns=kernel_cls.returns(lengths, terminated).reshape(shape),
         lengths=lengths.reshape(shape),
     )
     if stats is not None:
+        d = stats.sum.shape[1]
         out.state_sum = stats.sum.reshape(shape + (d,))
         out.state_min = stats.min.reshape(shape + (d,))
         out.state_max = stats.max.reshape(shape + (d,))
