@@ -27,6 +27,7 @@ from .parallel import chunk_size_for, n_workers
 from .policy import Policy
 from .tasks import get_task
 from .toolbox import make_toolbox
+from .verify import simplify
 
 CHECKPOINT = "checkpoint.pkl"
 CONFIG = "config.json"
@@ -167,7 +168,9 @@ def evolve(
         ),
     )
 
-    best = algorithms.select_final(archive, toolbox)
+    chosen = algorithms.select_final(archive, toolbox)
+    best = simplify(chosen)  # the same action on every state, fewer predicates
+    best.validation, best.mean_return = chosen.validation, chosen.mean_return
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
     best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
