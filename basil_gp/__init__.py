@@ -6,6 +6,7 @@ from . import algorithms
 from .archive import AddStatus, ArchiveStats, MapElites
 from .engine import Evaluation, evaluate
 from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
+from .explain import prune_unused, rule_usage, trace
 from .language import format_number, parse, unparse
 from .policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
 from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
@@ -13,6 +14,9 @@ from .toolbox import make_toolbox
 from .verify import Lint, VerifyReport, lints, simplify, verify
 
 __all__ = [
+    "prune_unused",
+    "rule_usage",
+    "trace",
     "Evaluation",
     "evaluate",
     "Lint",
