@@ -45,8 +45,13 @@ def machine() -> str:
             f"numpy     {numpy.__version__}",
             f"gymnasium {gymnasium.__version__}",
             f"dask      {dask.__version__}",
+            f"load      {_load()} (1-min load average; other jobs share these cores)",
         ]
     )
+
+
+def _load() -> str:
+    return f"{os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "unknown"
 
 
 def run(args, map_like, chunk_size: int):
@@ -142,6 +147,7 @@ def main(argv=None) -> int:
     print("\nseconds of each generation")
     for name, _, times in rows:
         print(f"{name:36} " + " ".join(f"{t:6.2f}" for t in times))
+    print(f"load      {_load()} at the end")
     print("\nevery run ended with the same archive (==) as the in-process run")
     return 0
 

@@ -48,11 +48,22 @@ class CartPoleKernel:
     n_actions = 2
 
     def __init__(self, capacity: int):
-        self._buf = np.empty((5, capacity))
+        self._buf = np.empty((6, capacity))
         self._rates = np.empty((4, capacity))  # x_dot, xacc, theta_dot, thetaacc
         self._flags = np.empty((2, capacity), dtype=bool)
         m = exact_math()
         self._sin, self._cos = m.sin, m.cos
+        self._bound = None  # the arrays the cached views below were made for
+
+    def _bind(self, s: np.ndarray, obs: np.ndarray, term: np.ndarray) -> None:
+        n = s.shape[1]
+        b = self._buf[:, :n]
+        rates = self._rates[:, :n]
+        self._views = (
+            b[0], b[1], b[4], b[5], b[2:4], b[4:6], rates, rates[0::2], rates[1], rates[3],
+            self._flags[:, :n], s[0::2], s[1::2], s[2], s[3],
+        )
+        self._bound = (s, obs, term)
 
     @staticmethod
     def action_values() -> np.ndarray:
@@ -71,41 +82,42 @@ class CartPoleKernel:
 
     def step(self, s: np.ndarray, force: np.ndarray, obs: np.ndarray, term: np.ndarray) -> None:
         """Advance every environment one step in place; write observations and ends."""
-        n = s.shape[1]
+        bound = self._bound
+        if bound is None or bound[0] is not s or bound[1] is not obs or bound[2] is not term:
+            self._bind(s, obs, term)
+        cos, sin, u, v, pair, pos_abs, rates, rates_pos, xacc, thetaacc, flags, s_pos, s_vel, \
+            theta, theta_dot = self._views
         mul, add, sub, div = np.multiply, np.add, np.subtract, np.divide
-        cos, sin, t1, t2, temp = b = self._buf[:, :n]
-        rates, flags = self._rates[:, :n], self._flags[:, :n]
-        theta, theta_dot = s[2], s[3]
         self._cos(theta, cos)
         self._sin(theta, sin)
+        # pair = [temp, masspole * cos**2 / total_mass], computed side by side, where
         # temp = (force + polemass_length * theta_dot**2 * sin) / total_mass
-        mul(theta_dot, theta_dot, t1)
-        mul(_POLEMASS_LENGTH, t1, t1)
-        mul(t1, sin, t1)
-        add(force, t1, t1)
-        div(t1, _TOTAL_MASS, temp)
+        t, c2 = pair
+        mul(theta_dot, theta_dot, t)
+        mul(cos, cos, c2)
+        mul(_PML_MP, pair, pair)
+        mul(t, sin, t)
+        add(force, t, t)
+        div(pair, _TOTAL_MASS, pair)
         # thetaacc = (g * sin - cos * temp) / (length * (4/3 - masspole * cos**2 / total_mass))
-        mul(_GRAVITY, sin, t1)
-        mul(cos, temp, t2)
-        sub(t1, t2, t1)
-        mul(cos, cos, t2)
-        mul(_MASSPOLE, t2, t2)
-        div(t2, _TOTAL_MASS, t2)
-        sub(_FOUR_THIRDS, t2, t2)
-        mul(_LENGTH, t2, t2)
-        div(t1, t2, rates[3])
+        sub(_FOUR_THIRDS, c2, c2)
+        mul(_LENGTH, c2, c2)
+        mul(_GRAVITY, sin, u)
+        mul(cos, t, v)
+        sub(u, v, u)
+        div(u, c2, thetaacc)
         # xacc = temp - polemass_length * thetaacc * cos / total_mass
-        mul(_POLEMASS_LENGTH, rates[3], t1)
-        mul(t1, cos, t1)
-        div(t1, _TOTAL_MASS, t1)
-        sub(temp, t1, rates[1])
+        mul(_POLEMASS_LENGTH, thetaacc, u)
+        mul(u, cos, u)
+        div(u, _TOTAL_MASS, u)
+        sub(t, u, xacc)
         # Euler, all four at once: s + tau * (x_dot, xacc, theta_dot, thetaacc)
-        rates[0::2] = s[1::2]
+        rates_pos[...] = s_vel
         mul(_TAU, rates, rates)
         add(s, rates, s)
         # terminated: x outside +-2.4 or theta outside +-12 degrees (|v| > c is exact)
-        np.abs(s[0::2], b[2:4])
-        np.greater(b[2:4], _LIMITS, flags)
+        np.abs(s_pos, pos_abs)
+        np.greater(pos_abs, _LIMITS, flags)
         np.logical_or(flags[0], flags[1], term)
         obs[...] = s
 
@@ -115,4 +127,5 @@ _POLEMASS_LENGTH, _TOTAL_MASS, _GRAVITY, _MASSPOLE, _LENGTH, _TAU = (
     np.array(v) for v in (POLEMASS_LENGTH, TOTAL_MASS, GRAVITY, MASSPOLE, LENGTH, TAU)
 )
 _FOUR_THIRDS = np.array(4.0 / 3.0)
+_PML_MP = np.array([[POLEMASS_LENGTH], [MASSPOLE]])
 _LIMITS = np.array([[X_THRESHOLD], [THETA_THRESHOLD]])

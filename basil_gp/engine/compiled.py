@@ -37,7 +37,7 @@ WORD_BITS = 16  # rules per word of the dead-rule bit mask
 
 def _first_zero_table() -> np.ndarray:
     values = np.arange(1 << WORD_BITS, dtype=np.int64)
-    table = np.full(values.shape, WORD_BITS, dtype=np.uint8)
+    table = np.full(values.shape, WORD_BITS, dtype=np.intp)
     for bit in range(WORD_BITS - 1, -1, -1):
         table[(values >> bit) & 1 == 0] = bit
     return table
@@ -332,8 +332,10 @@ class PolicyBatch:
             self._kill.append((layout.bits[w][:k].take(pidx, axis=1), kill, kill[:k]))
         self._values = np.empty((k, n), dtype=self._dtype)
         self._false = np.empty((k, n), dtype=bool)
+        self._false_bytes = self._false.view(np.uint8)  # same-dtype product with the bits
         self._dead = np.empty(n, dtype=layout.bit_dtype)
-        self._rules = np.empty(n, dtype=np.uint8)
+        self._rules = np.empty(n, dtype=np.intp)
+        self._obs = self._obs_flat = None
 
     def assign(self, slots: np.ndarray, policy_index: np.ndarray, *, reserve: int = 0) -> None:
         """Give environments ``slots`` new policies (their columns only are rewritten).
@@ -375,13 +377,15 @@ class PolicyBatch:
             obs_ext: ``[2D, n]`` extended observations (C-contiguous).
 
         Returns:
-            An unsigned integer array, reused by the next call (copy it to keep it).
+            An index array, reused by the next call (copy it to keep it).
         """
         if self.n_words == 0:
             self._rules[...] = 0
             return self._rules
         values, false = self._values, self._false
-        obs_ext.reshape(-1).take(self.index, 0, values, "wrap")
+        if obs_ext is not self._obs:
+            self._obs, self._obs_flat = obs_ext, obs_ext.reshape(-1)
+        self._obs_flat.take(self.index, 0, values, "wrap")
         if self.finite:
             np.less_equal(values, self.threshold, false)
         else:
@@ -398,6 +402,6 @@ class PolicyBatch:
 
     def _first_alive(self, w: int) -> np.ndarray:
         bits, kill, kill_slots = self._kill[w]
-        np.multiply(bits, self._false, kill_slots)
+        np.multiply(bits, self._false_bytes, kill_slots)
         np.bitwise_or.reduce(kill, 0, None, self._dead)
         return _FIRST_ZERO.take(self._dead, 0, self._rules, "wrap")
