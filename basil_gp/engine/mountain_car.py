@@ -44,6 +44,7 @@ class MountainCarKernel:
         self._buf = np.empty((1, capacity))
         self._flag = np.empty(capacity, dtype=bool)
         self._cos = exact_math().math_cos
+        self._bound = None  # the arrays the cached views were made for
 
     @staticmethod
     def action_values() -> np.ndarray:
@@ -62,26 +63,34 @@ class MountainCarKernel:
 
     def step(self, s: np.ndarray, push: np.ndarray, obs: np.ndarray, term: np.ndarray) -> None:
         """Advance every environment one step in place; write observations and ends."""
-        n = s.shape[1]
-        position, velocity = s
-        t1 = self._buf[0, :n]
-        flag = self._flag[:n]
+        if self._bound is None or any(a is not b for a, b in zip(self._bound, (s, obs, term))):
+            n = s.shape[1]
+            self._views = (s[0], s[1], self._buf[0, :n], self._flag[:n])
+            self._bound = (s, obs, term)
+        position, velocity, t1, flag = self._views
         # velocity += (action - 1) * force + math.cos(3 * position) * (-gravity)
-        np.multiply(3, position, out=t1)
-        self._cos(t1, out=t1)
-        np.multiply(t1, -GRAVITY, out=t1)
-        np.add(push, t1, out=t1)
-        np.add(velocity, t1, out=velocity)
-        np.clip(velocity, -MAX_SPEED, MAX_SPEED, out=velocity)
-        np.add(position, velocity, out=position)
-        np.clip(position, MIN_POSITION, MAX_POSITION, out=position)
+        np.multiply(_THREE, position, t1)
+        self._cos(t1, t1)
+        np.multiply(t1, _MINUS_GRAVITY, t1)
+        np.add(push, t1, t1)
+        np.add(velocity, t1, velocity)
+        np.clip(velocity, _MIN_SPEED, _MAX_SPEED, out=velocity)
+        np.add(position, velocity, position)
+        np.clip(position, _MIN_POSITION, _MAX_POSITION, out=position)
         # if position == min_position and velocity < 0: velocity = 0
-        np.equal(position, MIN_POSITION, out=term)
-        np.less(velocity, 0, out=flag)
-        np.logical_and(term, flag, out=flag)
-        np.copyto(velocity, 0.0, where=flag)
+        np.equal(position, _MIN_POSITION, term)
+        np.less(velocity, _ZERO, flag)
+        np.logical_and(term, flag, flag)
+        np.copyto(velocity, _ZERO, where=flag)
         # terminated: position >= goal_position and velocity >= goal_velocity
-        np.greater_equal(position, GOAL_POSITION, out=term)
-        np.greater_equal(velocity, GOAL_VELOCITY, out=flag)
-        np.logical_and(term, flag, out=term)
+        np.greater_equal(position, _GOAL_POSITION, term)
+        np.greater_equal(velocity, _GOAL_VELOCITY, flag)
+        np.logical_and(term, flag, term)
         obs[...] = s
+
+
+# 0-d float64 arrays: NumPy takes them faster than Python numbers, with the same values.
+_THREE, _MINUS_GRAVITY, _ZERO = np.array(3.0), np.array(-GRAVITY), np.array(0.0)
+_MIN_SPEED, _MAX_SPEED = np.array(-MAX_SPEED), np.array(MAX_SPEED)
+_MIN_POSITION, _MAX_POSITION = np.array(MIN_POSITION), np.array(MAX_POSITION)
+_GOAL_POSITION, _GOAL_VELOCITY = np.array(GOAL_POSITION), np.array(float(GOAL_VELOCITY))
