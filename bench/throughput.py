@@ -1,9 +1,12 @@
 """Environment steps per second: ``basil_gp.engine.evaluate`` vs a plain Gymnasium loop.
 
-On one core (BLAS/OpenMP threads pinned to 1 before NumPy loads), for each native task:
-the engine runs 200 random 1-5-rule policies x 100 episodes in one call; the plain loop
-(``gymnasium.make`` + ``env.step`` + ``Policy.act``) runs the same policies on the first
-3 of those seeds. Figures are medians of several repeats, side by side in one run.
+On one core (BLAS/OpenMP threads pinned to 1 before NumPy loads), for each native task
+and two populations of 200 policies: "random" (random 1-5-rule policies, as a first
+generation) and "evolved" (variants of hand-written good policies with thresholds moved
+and random rules inserted, as a population after some search). The engine runs each
+population x 100 episodes in one call; the plain loop (``gymnasium.make`` +
+``env.step`` + ``Policy.act``) runs the same policies on the first 3 of those seeds.
+Figures are medians of several repeats, side by side in one run.
 
     env -u OPENBLAS_CORETYPE python bench/throughput.py [--repeats 5]
 """
@@ -25,7 +28,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from policies import random_policies  # noqa: E402
+from policies import evolved_like, random_policies  # noqa: E402
 
 from basil_gp.engine import evaluate, starts  # noqa: E402
 
@@ -85,17 +88,19 @@ def main() -> None:
     print(f"machine: {cpu_model()}, {os.cpu_count()} logical cores (1 used); "
           f"Python {platform.python_version()}, NumPy {np.__version__}, "
           f"Gymnasium {gym.__version__}")
-    print(f"batch: {args.policies} random policies (1-5 rules, 1-3 predicates) x "
-          f"{args.episodes} episodes for the engine, x {args.gym_episodes} for the loop; "
-          f"median of {args.repeats} (engine) / 3 (loop) repeats")
-    print(f"{'task':16s}{'engine steps/s':>16s}{'gym steps/s':>14s}{'ratio':>9s}"
-          f"{'engine steps':>14s}{'gym steps':>11s}")
+    print(f"batch: {args.policies} policies x {args.episodes} episodes (seeds {SEED}+i) for "
+          f"the engine, x {args.gym_episodes} for the loop; median of {args.repeats} (engine) "
+          "/ 3 (loop) repeats")
+    print(f"{'task':16s}{'population':>11s}{'engine steps/s':>16s}{'gym steps/s':>13s}"
+          f"{'ratio':>7s}{'engine steps':>14s}{'mean length':>13s}")
     for task in TASKS:
-        policies = random_policies(task, args.policies, seed=1)
-        e_rate, e_steps = engine_rate(policies, task, args.episodes, args.repeats)
-        g_rate, g_steps = gym_rate(policies, task, args.gym_episodes, 3)
-        print(f"{task:16s}{e_rate:16,.0f}{g_rate:14,.0f}{e_rate / g_rate:9.0f}"
-              f"{e_steps:14,d}{g_steps:11,d}")
+        for name, make in (("random", random_policies), ("evolved", evolved_like)):
+            policies = make(task, args.policies, seed=1)
+            e_rate, e_steps = engine_rate(policies, task, args.episodes, args.repeats)
+            g_rate, _ = gym_rate(policies, task, args.gym_episodes, 3)
+            mean = e_steps / (args.policies * args.episodes)
+            print(f"{task:16s}{name:>11s}{e_rate:16,.0f}{g_rate:13,.0f}{e_rate / g_rate:7.0f}"
+                  f"{e_steps:14,d}{mean:13.1f}")
 
 
 if __name__ == "__main__":

@@ -98,6 +98,9 @@ def test_default_seed_convention_and_single_policy():
     assert evaluate([p], get_task("CartPole-v1"), episodes=2).shape == (1, 2)
     assert evaluate([], "CartPole-v1", episodes=3).shape == (0, 3)
     assert evaluate([p], "CartPole-v1", episodes=0).shape == (1, 0)
+    empty = evaluate(HAND["MountainCar-v0"][:1], "MountainCar-v0", episodes=0, details=True)
+    assert empty.state_mean.shape == (1, 0, 2) and empty.rule_counts.tolist() == [[0, 0]]
+    assert evaluate([], "BasilTestDrift-v0", episodes=2, details=True).returns.shape == (0, 2)
 
 
 @pytest.mark.parametrize(

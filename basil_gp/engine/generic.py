@@ -83,7 +83,11 @@ def rollout_generic(
     counts = np.zeros(n_counts, dtype=np.int64)
     actions_of = compiled.action_table().ravel()
     if total == 0:
-        return _result(returns, lengths, n_pol, n_ep, counts, None, details)
+        import gymnasium as gym
+
+        d = gym.spec(task_id).make().observation_space.shape[0] if details else 0
+        empty = tuple(np.zeros((0, d)) for _ in range(3))
+        return _result(returns, lengths, n_pol, n_ep, counts, empty, details)
     envs = make_vector_env(task_id, n_envs, max_steps)
     try:
         d = envs.single_observation_space.shape[0]
@@ -143,11 +147,7 @@ def _result(returns, lengths, n_pol, n_ep, counts, stats, details) -> Rollout:
     shape = (n_pol, n_ep)
     out = Rollout(returns=returns.reshape(shape), lengths=lengths.reshape(shape))
     if details:
-        d = stats[0].shape[1] if stats is not None else 0
-        out.state_sum, out.state_min, out.state_max = (
-            (s.reshape(shape + (d,)) for s in stats)
-            if stats is not None
-            else (np.zeros(shape + (0,)),) * 3
-        )
-        out.rule_counts = counts.reshape(n_pol, -1)
+        d = stats[0].shape[1]
+        out.state_sum, out.state_min, out.state_max = (s.reshape(shape + (d,)) for s in stats)
+        out.rule_counts = counts.reshape(n_pol, len(counts) // max(n_pol, 1))
     return out

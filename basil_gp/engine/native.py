@@ -34,6 +34,7 @@ KERNELS = {
 }
 CHECK_EVERY = 2  # steps between looks at how many environments ended
 REFILL_FRACTION = 16  # refill once 1/16 of the slots are free
+SHRINK_FRACTION = (2, 1)  # with the queue empty, shrink once running * 2 <= slots
 
 
 @dataclass
@@ -128,9 +129,11 @@ def rollout_native(
     """
     n_pol, n_ep = compiled.n_policies, len(seeds)
     total = n_pol * n_ep
+    n_counts = n_pol * (compiled.max_rules + 1)
     if total == 0:
-        return _result(kernel_cls, compiled, np.zeros(0, np.int64), np.zeros(0, bool), None,
-                       n_pol, n_ep)
+        stats = _Stats(0, kernel_cls.obs_dim, n_counts, 0) if details else None
+        empty = np.zeros(0, np.int64)
+        return _result(kernel_cls, compiled, empty, empty.astype(bool), stats, n_pol, n_ep)
     n = max(1, min(capacity, total))
     kernel = kernel_cls(n)
     raw, first_obs = start_states(task_id, seeds)
@@ -142,7 +145,7 @@ def rollout_native(
     queue_k = compiled.n_slots[queue // n_ep]  # ascending
     lengths = np.zeros(total, dtype=np.int64)
     terminated = np.zeros(total, dtype=bool)
-    stats = _Stats(total, d, n_pol * (compiled.max_rules + 1), n) if details else None
+    stats = _Stats(total, d, n_counts, n) if details else None
 
     # Every slot (column) holds one environment; a finished one's slot gets the next
     # queued episode. Once the queue is empty, the arrays shrink to the running ones.
@@ -184,7 +187,7 @@ def rollout_native(
                 if pos < total:
                     if (n - n_running) * REFILL_FRACTION >= n:
                         break
-                elif n_running * 2 <= n:
+                elif n_running * SHRINK_FRACTION[0] <= n * SHRINK_FRACTION[1]:
                     break
             # retire the finished environments
             done = ~running & (items >= 0)
