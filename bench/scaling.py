@@ -54,14 +54,30 @@ def _load() -> str:
     return f"{os.getloadavg()[0]:.2f}" if hasattr(os, "getloadavg") else "unknown"
 
 
+def cpu_seconds() -> float:
+    """CPU time (user + system) of this process and every process below it, now."""
+    import psutil
+
+    total = 0.0
+    me = psutil.Process()
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            times = proc.cpu_times()
+        except psutil.Error:  # ended meanwhile
+            continue
+        total += times.user + times.system
+    return total
+
+
 def run(args, map_like, chunk_size: int):
-    """One evolution; returns (archive, seconds of each generation)."""
+    """One evolution; returns (archive, seconds of each generation, CPU seconds a gen)."""
     import basil_gp as bg
 
     tb = bg.make_toolbox(
         args.env, seed=args.seed, map=map_like, chunk_size=chunk_size, episodes=args.episodes
     )
     population = tb.population(n=args.population)
+    cpu = cpu_seconds()
     stamps = [time.perf_counter()]
 
     def stamp(gen, population, archive, logbook):
@@ -79,7 +95,8 @@ def run(args, map_like, chunk_size: int):
         target=float("inf"),
         on_generation=stamp,
     )
-    return archive, [b - a for a, b in zip(stamps, stamps[1:])]
+    cpu = (cpu_seconds() - cpu) / args.generations
+    return archive, [b - a for a, b in zip(stamps, stamps[1:])], cpu
 
 
 def main(argv=None) -> int:
@@ -105,14 +122,14 @@ def main(argv=None) -> int:
     print(f"chunks    in process: one of {args.population}; parallel: chunk_size {chunk}\n")
 
     rows = []
-    reference, times = run(args, map, 0)
-    rows.append(("in process (1 worker)", 1, times))
+    reference, times, cpu = run(args, map, 0)
+    rows.append(("in process (1 worker)", 1, times, cpu))
 
     for workers in sorted({1, args.workers}):
         with ProcessPoolMap(workers) as pool:
             pool(abs, range(workers))  # start the processes outside the timing
-            archive, times = run(args, pool, chunk_size_for(args.population, workers))
-        rows.append((f"process pool, {workers} worker(s)", workers, times))
+            archive, times, cpu = run(args, pool, chunk_size_for(args.population, workers))
+        rows.append((f"process pool, {workers} worker(s)", workers, times, cpu))
         assert archive == reference, f"process pool of {workers}: archive differs"
 
     if not args.no_dask:
@@ -131,21 +148,28 @@ def main(argv=None) -> int:
             client.wait_for_workers(args.workers)
             dmap = DaskMap(client)
             client.run(importlib.import_module, "basil_gp.engine")  # as the pool's start does
-            archive, times = run(args, dmap, chunk)
-        rows.append((f"dask LocalCluster, {args.workers} worker(s)", args.workers, times))
+            archive, times, cpu = run(args, dmap, chunk)
+        rows.append((f"dask LocalCluster, {args.workers} worker(s)", args.workers, times, cpu))
         assert archive == reference, "dask: archive differs"
 
-    base = 1.0 / statistics.median(rows[0][2])
-    print(f"{'map':36} {'s/gen (median)':>15} {'gen/s':>7} {'speed-up':>9} {'efficiency':>11}")
-    for name, workers, times in rows:
+    base, base_cpu = 1.0 / statistics.median(rows[0][2]), rows[0][3]
+    print(
+        f"{'map':34} {'s/gen':>6} {'gen/s':>6} {'speed-up':>8} {'efficiency':>10}  "
+        f"{'CPU s/gen':>9} {'CPU vs 1':>8}"
+    )
+    for name, workers, times, cpu in rows:
         median = statistics.median(times)
         speed = 1.0 / median
         print(
-            f"{name:36} {median:15.3f} {speed:7.3f} {speed / base:9.2f} "
-            f"{speed / base / workers:11.0%}"
+            f"{name:34} {median:6.2f} {speed:6.3f} {speed / base:8.2f} "
+            f"{speed / base / workers:10.0%}  {cpu:9.2f} {cpu / base_cpu:8.2f}"
         )
+    print(
+        "(s/gen: median wall time of a generation; CPU s/gen: CPU time of this process and\n"
+        " its workers a generation, so CPU vs 1 is the work parallelism adds, whatever the load)"
+    )
     print("\nseconds of each generation")
-    for name, _, times in rows:
+    for name, _, times, _ in rows:
         print(f"{name:36} " + " ".join(f"{t:6.2f}" for t in times))
     print(f"load      {_load()} at the end")
     print("\nevery run ended with the same archive (==) as the in-process run")
