@@ -8,12 +8,14 @@ from .engine import Evaluation, evaluate
 from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
 from .explain import prune_unused, rule_usage, trace
 from .language import format_number, parse, unparse
+from .parallel import WorkerError
 from .policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
 from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 from .toolbox import make_toolbox
 from .verify import Lint, VerifyReport, lints, simplify, verify
 
 __all__ = [
+    "WorkerError",
     "prune_unused",
     "rule_usage",
     "trace",

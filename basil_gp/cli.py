@@ -193,6 +193,7 @@ _EVOLVE_KEYS = (
 @command("evolve")
 def run_evolve(args: argparse.Namespace) -> int:
     from .config import RunConfig, load_toml
+    from .parallel import WorkerError
     from .runner import default_out_dir, evolve, summary_lines
     from .tasks import get_task
 
@@ -222,6 +223,12 @@ def run_evolve(args: argparse.Namespace) -> int:
             total = config.generations
         progress = Progress(total, mode)
         result = evolve(config, out, resume=bool(args.resume), progress=progress, map=work_map)
+    except WorkerError as exc:
+        if progress:
+            progress.close()
+        print(f"basil evolve: error: {exc}; resume with 'basil evolve --resume {out}'",
+              file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         if progress:
             progress.close()
