@@ -125,11 +125,8 @@ class Evaluator:
                 n_new += n_old
             policy.n_episodes = n_new
             policy.mean_return = total / n_new
-            policy.behaviour = None if new_behaviour is None else tuple(map_float(new_behaviour))
+            if new_behaviour is not None:
+                new_behaviour = tuple(float(v) for v in new_behaviour)
+            policy.behaviour = new_behaviour
             policy.fitness.values = (self.fitness(policy.mean_return, policy),)
         return len(population)
-
-
-def map_float(values) -> list[float]:
-    """Plain Python floats (so policies pickle and print cleanly)."""
-    return [float(v) for v in values]

@@ -102,12 +102,9 @@ def evolve(
         archive, logbook, start = toolbox.archive(), None, 1
         toolbox_elapsed = 0.0
     else:
-        if state.get("finished"):
-            population, archive, logbook = state["population"], state["archive"], state["logbook"]
-            start = config.generations + 1  # nothing left to do
-        else:
-            population, archive, logbook = state["population"], state["archive"], state["logbook"]
-            start = state["generation"] + 1
+        population, archive, logbook = state["population"], state["archive"], state["logbook"]
+        # a finished run has nothing left to do
+        start = config.generations + 1 if state.get("finished") else state["generation"] + 1
         toolbox.rng.setstate(state["rng"])
         toolbox_elapsed = state.get("elapsed", 0.0)
 
@@ -129,7 +126,9 @@ def evolve(
         }
 
     def on_generation(gen, population, archive, logbook):
+        # Pickled now: the next generation evaluates this population in place.
         latest["state"] = pickle.dumps(snapshot(gen, population, archive, logbook))
+        latest["population"] = population
         if gen % config.checkpoint_every == 0:
             write_atomic(out / CHECKPOINT, latest["state"])
         if progress is not None:
@@ -157,7 +156,7 @@ def evolve(
         raise
     search_time = toolbox_elapsed + time.perf_counter() - started
     generations = logbook[-1]["gen"] if len(logbook) else 0
-    final_population = pickle.loads(latest["state"])["population"] if latest else population
+    final_population = latest.get("population", population)
     write_atomic(
         out / CHECKPOINT,
         pickle.dumps(

@@ -28,23 +28,13 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from machine import cpu_model  # noqa: E402
 from policies import evolved_like, random_policies  # noqa: E402
 
 from basil_gp.engine import evaluate, starts  # noqa: E402
 
 TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 SEED = 1_000_000
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def engine_rate(policies, task, episodes, repeats) -> tuple[float, int]:
