@@ -5,6 +5,9 @@ Prints per task: the median search wall time, generations, the best policy's rul
 predicates, and its mean ± std over 1,000 held-out test episodes (seeds 1,000,000 + i).
 
     python bench/evolve.py [--seeds 5] [--tasks CartPole-v1 ...]
+
+:func:`run_seed` is the one place the benchmarks run ``basil evolve ENV --seed S``;
+``bench/paper_table.py`` uses it for its BASIL rows.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import os
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -29,28 +33,54 @@ from basil_gp.runner import evolve  # noqa: E402
 TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 
 
-def run_task(task: str, seeds: int) -> list:
-    results = []
+def run_seed(task: str, seed: int, **settings) -> dict:
+    """``basil evolve TASK --seed SEED`` (plus any RunConfig ``settings``), as plain data:
+    the best policy's held-out test mean and std, rules, predicates, text, generations,
+    search wall time and the CPU time of the whole run (search and test)."""
+    cpu = time.process_time()
+    with tempfile.TemporaryDirectory() as tmp:
+        result = evolve(RunConfig(env=task, seed=seed, **settings), Path(tmp) / "run")
+    return {
+        "seed": seed,
+        "test_mean": result.test_mean,
+        "test_std": result.test_std,
+        "test_episodes": len(result.test_returns),
+        "rules": result.best.n_rules,
+        "predicates": result.best.complexity,
+        "generations": result.generations,
+        "wall_time": result.wall_time,
+        "cpu_time": time.process_time() - cpu,
+        "policy": unparse(result.best, task, names=True),
+    }
+
+
+def run_task(task: str, seeds: int, **settings) -> list[dict]:
+    """:func:`run_seed` for seeds 0 .. ``seeds`` − 1, one progress line each."""
+    runs = []
     for seed in range(seeds):
-        with tempfile.TemporaryDirectory() as tmp:
-            result = evolve(RunConfig(env=task, seed=seed), Path(tmp) / "run")
-        results.append(result)
+        run = run_seed(task, seed, **settings)
+        runs.append(run)
         print(
-            f"  {task} seed {seed}: test {result.test_mean:8.2f} ± {result.test_std:6.2f}  "
-            f"rules {result.best.n_rules} predicates {result.best.complexity}  "
-            f"gens {result.generations:3d}  search {result.wall_time:6.2f} s",
+            f"  {task} seed {seed}: test {run['test_mean']:8.2f} ± {run['test_std']:6.2f}  "
+            f"rules {run['rules']} predicates {run['predicates']}  "
+            f"gens {run['generations']:3d}  search {run['wall_time']:6.2f} s",
             flush=True,
         )
-    return results
+    return runs
 
 
-def median_row(task: str, results: list) -> str:
-    ranked = sorted(results, key=lambda r: r.test_mean)
-    mid = ranked[len(ranked) // 2]
+def median_run(runs: list[dict]) -> dict:
+    """The run whose held-out mean is the median (the upper one of an even count)."""
+    ranked = sorted(runs, key=lambda r: r["test_mean"])
+    return ranked[len(ranked) // 2]
+
+
+def median_row(task: str, runs: list[dict]) -> str:
+    mid = median_run(runs)
     return (
-        f"| {task} | {mid.test_mean:.2f} ± {mid.test_std:.2f} | {mid.best.n_rules} | "
-        f"{mid.best.complexity} | {statistics.median(r.generations for r in results):.0f} | "
-        f"{statistics.median(r.wall_time for r in results):.2f} s |"
+        f"| {task} | {mid['test_mean']:.2f} ± {mid['test_std']:.2f} | {mid['rules']} | "
+        f"{mid['predicates']} | {statistics.median(r['generations'] for r in runs):.0f} | "
+        f"{statistics.median(r['wall_time'] for r in runs):.2f} s |"
     )
 
 
@@ -63,11 +93,10 @@ def main() -> None:
     print(f"machine: {machine.describe()}")
     rows = []
     for task in args.tasks:
-        results = run_task(task, args.seeds)
-        rows.append(median_row(task, results))
-        mid = sorted(results, key=lambda r: r.test_mean)[len(results) // 2]
+        runs = run_task(task, args.seeds)
+        rows.append(median_row(task, runs))
         print(f"  median-seed policy for {task}:")
-        print("    " + unparse(mid.best, task, names=True).replace("\n", "\n    ").rstrip())
+        print("    " + median_run(runs)["policy"].replace("\n", "\n    ").rstrip())
     print()
     print("| task | held-out test mean ± std (median seed) | rules | predicates | "
           "generations (median) | search wall time (median) |")

@@ -1,0 +1,422 @@
+"""The cached results of ``bench/paper_table.py`` and ``bench/frontier.py`` and the
+``bench/RESULTS.md`` rendered from them.
+
+Every result is a JSON file in ``bench/results/`` that records the command, machine,
+date and commit that made it, so a table can mix rows made at different times and still
+say where each came from.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import machine
+
+BENCH = Path(__file__).resolve().parent
+RESULTS_DIR = BENCH / "results"
+RESULTS_MD = BENCH / "RESULTS.md"
+TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
+
+# The paper's Table ("Comparison of Our Symbolic Method vs. DQN Across Three Benchmarks").
+PAPER_CLAIMS = {
+    "CartPole-v1": {"basil": ("500.0", "< 4", "1 rule, 2 predicates"), "dqn": ("500.0", "63.4")},
+    "MountainCar-v0": {
+        "basil": ("−88.7", "< 40", "5 rules, 7 predicates"),
+        "dqn": ("−108.2", "184.1"),
+    },
+    "Acrobot-v1": {
+        "basil": ("−75.1", "< 90", "3 rules, 7 predicates"),
+        "dqn": ("−94.2", "508.6"),
+    },
+}
+
+
+# -- caches ---------------------------------------------------------------------------------
+
+
+def command() -> str:
+    """The command line that ran this script, as typed from the repository root."""
+    script = Path(sys.argv[0])
+    try:
+        script = script.resolve().relative_to(BENCH.parent)
+    except ValueError:
+        pass
+    return " ".join(["python", str(script), *sys.argv[1:]])
+
+
+def machine_line() -> str:
+    return machine.describe()
+
+
+def _git(*args: str) -> str:
+    try:
+        out = subprocess.run(
+            ["git", *args], cwd=BENCH.parent, capture_output=True, text=True, check=True
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+    return out.stdout.strip()
+
+
+def provenance() -> dict:
+    """Command, machine, date and commit, for a result's JSON."""
+    return {
+        "command": command(),
+        "machine": machine_line(),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "commit": _git("rev-parse", "--short", "HEAD"),
+        "python": platform.python_version(),
+    }
+
+
+def save(name: str, data: dict) -> Path:
+    RESULTS_DIR.mkdir(exist_ok=True)
+    path = RESULTS_DIR / f"{name}.json"
+    path.write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
+    return path
+
+
+def load(name: str) -> dict | None:
+    path = RESULTS_DIR / f"{name}.json"
+    if not path.exists():
+        return None
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+def basil_defaults(task: str) -> dict:
+    """What ``basil evolve TASK`` uses by default (toolbox, run settings, patience), to
+    tell whether a cached BASIL result still stands for the current defaults."""
+    from basil_gp.config import RunConfig
+    from basil_gp.runner import _default_patience
+    from basil_gp.tasks import get_task
+    from basil_gp.toolbox import task_defaults
+
+    run = RunConfig(env=task).to_dict()
+    run.pop("seed")
+    return json.loads(
+        json.dumps(
+            {
+                "toolbox": task_defaults(task),
+                "run": run,
+                "patience": _default_patience(get_task(task)),
+            },
+            default=repr,
+        )
+    )
+
+
+def same_defaults(old: dict | None, new: dict) -> bool:
+    """Whether cached defaults are the current ones (run settings compared on the keys
+    both have, so a new, unrelated RunConfig field does not invalidate a cache)."""
+    if old is None or old.get("toolbox") != new["toolbox"] or old.get("patience") != new[
+        "patience"
+    ]:
+        return False
+    shared = set(old.get("run", {})) & set(new["run"])
+    return all(old["run"][k] == new["run"][k] for k in shared)
+
+
+def warn_if_stale(cached: dict) -> None:
+    task = cached["task"]
+    if not same_defaults(cached.get("defaults"), basil_defaults(task)):
+        print(
+            f"warning: bench/results/basil-{task}.json was made with other defaults than "
+            f"basil_gp's current ones; rerun it with 'python bench/paper_table.py --rerun basil'",
+            file=sys.stderr,
+        )
+
+
+# -- formatting -----------------------------------------------------------------------------
+
+
+def signed(x: float, digits: int = 2) -> str:
+    """``-98.96`` as ``−98.96`` (a real minus sign, as in the paper's table)."""
+    text = f"{x:.{digits}f}"
+    return text.replace("-", "−")
+
+
+def mean_std(mean: float, std: float) -> str:
+    return f"{signed(mean)} ± {std:.2f}"
+
+
+def median_run(runs: list[dict]) -> dict:
+    ranked = sorted(runs, key=lambda r: r["test_mean"])
+    return ranked[len(ranked) // 2]
+
+
+def seconds(x: float) -> str:
+    return f"{x:.2f} s" if x < 10 else f"{x:.1f} s" if x < 100 else f"{x:.0f} s"
+
+
+def plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+# -- the paper's table ----------------------------------------------------------------------
+
+
+def paper_table(tasks=TASKS) -> str:
+    """The table: per task, BASIL as basil-gp runs it, the paper's printed policy, DQN."""
+    lines = [
+        "| task | approach | held-out return, mean ± std | rules | predicates | "
+        "parameters | time on this machine | the paper's claim |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task in tasks:
+        claim = PAPER_CLAIMS[task]
+        basil, paper, dqn = load(f"basil-{task}"), load(f"paper-{task}"), load(f"dqn-{task}")
+        if basil is not None:
+            runs = basil["runs"]
+            mid = median_run(runs)
+            wall = statistics.median(r["wall_time"] for r in runs)
+            lines.append(
+                f"| {task} | **BASIL**, basil-gp defaults (median of {len(runs)} seeds) | "
+                f"{mean_std(mid['test_mean'], mid['test_std'])} | {mid['rules']} | "
+                f"{mid['predicates']} | — | {seconds(wall)} search | "
+                f"{claim['basil'][0]} in {claim['basil'][1]} s ({claim['basil'][2]}) |"
+            )
+        if paper is not None:
+            lines.append(
+                f"| {task} | the paper's printed policy, evaluated by basil-gp | "
+                f"{mean_std(paper['test_mean'], paper['test_std'])} | {paper['rules']} | "
+                f"{paper['predicates']} | — | — | {claim['basil'][0]} |"
+            )
+        if dqn is not None:
+            lines.append(
+                f"| {task} | DQN, Stable-Baselines3 with RL-Zoo hyperparameters (seed "
+                f"{dqn['seed']}) | {mean_std(dqn['test_mean'], dqn['test_std'])} | — | — | "
+                f"{dqn['parameters']:,} | {seconds(dqn['train_wall_time'])} training | "
+                f"{claim['dqn'][0]} in {claim['dqn'][1]} s |"
+            )
+    return "\n".join(lines)
+
+
+def _basil_details(tasks) -> list[str]:
+    out = []
+    for task in tasks:
+        basil = load(f"basil-{task}")
+        if basil is None:
+            continue
+        runs = basil["runs"]
+        per_seed = "; ".join(
+            f"seed {r['seed']}: {signed(r['test_mean'])} ({plural(r['rules'], 'rule')}, "
+            f"{r['predicates']} pred., {r['generations']} gen., {seconds(r['wall_time'])})"
+            for r in runs
+        )
+        mid = median_run(runs)
+        out += [
+            f"**{task}**, per seed — {per_seed}. Median-seed policy (seed {mid['seed']}):",
+            "",
+            "```",
+            mid["policy"].rstrip(),
+            "```",
+            "",
+        ]
+    return out
+
+
+def _dqn_details(tasks) -> list[str]:
+    rows = []
+    for task in tasks:
+        dqn = load(f"dqn-{task}")
+        if dqn is None:
+            continue
+        hp = dqn["hyperparameters"]
+        settings = ", ".join(f"{k}={v}" for k, v in hp.items())
+        rows.append(
+            f"| {task} | {dqn['timesteps']:,} | {dqn['training_episodes']:,} | "
+            f"{seconds(dqn['train_wall_time'])} | {seconds(dqn['train_cpu_time'])} | "
+            f"{dqn['parameters']:,} | {mean_std(dqn['test_mean'], dqn['test_std'])} | "
+            f"`{settings}` |"
+        )
+    if not rows:
+        return []
+    return [
+        "| task | timesteps | training episodes | training wall time | training CPU time | "
+        "Q-network parameters | held-out return | RL-Zoo settings |",
+        "|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def _provenance_lines(names: list[str]) -> list[str]:
+    seen: dict[tuple, list[str]] = {}
+    for name in names:
+        data = load(name)
+        if data is None:
+            continue
+        key = (data["command"], data["machine"], data["date"][:10], data.get("commit", ""))
+        seen.setdefault(key, []).append(name)
+    return [
+        f"- `{cmd}` on {mach}, {date}, commit {commit or '?'}: "
+        + ", ".join(f"`results/{n}.json`" for n in files)
+        for (cmd, mach, date, commit), files in seen.items()
+    ]
+
+
+# -- the frontier study ---------------------------------------------------------------------
+
+
+def _summary(runs: list[dict], key: str = "test_mean") -> tuple[float, float, float]:
+    values = [r[key] for r in runs]
+    return statistics.median(values), min(values), max(values)
+
+
+def frontier_section(tasks=TASKS) -> list[str]:
+    out = []
+    for task in tasks:
+        data = load(f"frontier-{task}")
+        if data is None:
+            continue
+        budget = data["budget"]
+        out += [
+            f"### {task}",
+            "",
+            f"Budget per run: {budget['generations']} generations of {budget['population']} "
+            f"policies, {budget['episodes']} search episodes each, no early stop; "
+            f"{plural(len(data['seeds']), 'seed')} per setting ({data['seeds']}).",
+            "",
+            "| setting | held-out return, median (min … max) | predicates, median | "
+            "rules, median |",
+            "|---|---|---|---|",
+        ]
+        for point in data["grid"]:
+            med, lo, hi = _summary(point["runs"])
+            preds = statistics.median(r["predicates"] for r in point["runs"])
+            rules = statistics.median(r["rules"] for r in point["runs"])
+            label = (
+                f"exactly {plural(point['value'], 'rule')} (λ = {point['lam']:g})"
+                if point["kind"] == "rules"
+                else f"λ = {point['value']:g} (at most {point['max_rules']} rules)"
+            )
+            out.append(
+                f"| {label} | {signed(med)} ({signed(lo)} … {signed(hi)}) | {preds:g} | "
+                f"{rules:g} |"
+            )
+        out += ["", f"![{task} frontier](frontier-{task}.png)", ""]
+    return out
+
+
+def ablation_section(tasks=TASKS) -> list[str]:
+    rows = []
+    for task in tasks:
+        data = load(f"ablation-{task}")
+        if data is None:
+            continue
+        budget = data["budget"]
+        arch, elit = data["archive"], data["elitist"]
+        a_med, a_lo, a_hi = _summary(arch)
+        e_med, e_lo, e_hi = _summary(elit)
+        wins = sum(a["test_mean"] > e["test_mean"] for a, e in zip(arch, elit))
+        ties = sum(math.isclose(a["test_mean"], e["test_mean"]) for a, e in zip(arch, elit))
+
+        def reached(runs):
+            gens = [r["first_solved"] for r in runs if r["first_solved"] is not None]
+            return f"{len(gens)}/{len(runs)}" + (
+                f", gen. {statistics.median(gens):g}" if gens else ""
+            )
+
+        rows.append(
+            f"| {task} | {budget['generations']} × {budget['population']} × "
+            f"{budget['episodes']} | {signed(a_med)} ({signed(a_lo)} … {signed(a_hi)}) | "
+            f"{signed(e_med)} ({signed(e_lo)} … {signed(e_hi)}) | {signed(a_med - e_med)} | "
+            f"{wins} / {ties} / {len(arch) - wins - ties} | "
+            f"{statistics.median(r['predicates'] for r in arch):g} vs "
+            f"{statistics.median(r['predicates'] for r in elit):g} | "
+            f"{reached(arch)} vs {reached(elit)} |"
+        )
+    if not rows:
+        return []
+    return [
+        "| task | budget (generations × population × episodes) | MAP-Elites archive: "
+        "held-out, median (min … max) | elitist population: held-out, median (min … max) | "
+        "difference of medians | seeds archive better / tied / worse | predicates, median "
+        "(archive vs elitist) | runs whose validation reached the threshold, median "
+        "generation (archive vs elitist) |",
+        "|---|---|---|---|---|---|---|---|",
+        *rows,
+    ]
+
+
+STUDY_INTRO = [
+    "`python bench/frontier.py`: the paper says λ and an exact rule count let one move along",
+    "a performance–interpretability frontier, and that its MAP-Elites archive helps; here",
+    "both are measured. Each run is the loop of `basil_gp.algorithms.basil` with the task's",
+    "defaults except what the row changes, with a fixed budget (no early stop, so that every",
+    "run of a task costs the same evaluations); the reported policy is chosen on validation",
+    "episodes exactly as `basil evolve` chooses it (`select_final`, then `simplify`).",
+]
+
+
+# -- the file -------------------------------------------------------------------------------
+
+
+def write_results(path: Path = RESULTS_MD) -> Path:
+    """Render ``bench/RESULTS.md`` from every cached result."""
+    text = render()
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def render() -> str:
+    table_names = [f"{k}-{t}" for t in TASKS for k in ("basil", "paper", "dqn")]
+    study_names = [f"{k}-{t}" for t in TASKS for k in ("frontier", "ablation")]
+    dqn = next((d for d in (load(f"dqn-{t}") for t in TASKS) if d), None)
+    lines = [
+        "# basil-gp results: the paper's table and its trade-off study",
+        "",
+        "Generated by `python bench/paper_table.py` and `python bench/frontier.py` from the",
+        "JSON files in [`results/`](results/) (each records the command, machine, date and",
+        "commit that made it). Every return is a mean over the same 1,000 held-out test",
+        "episodes: episode *i* starts from `env.reset(seed=1_000_000 + i)` of the Gymnasium",
+        "environment; no search or validation episode is among them.",
+        "",
+        "## The paper's table, reproduced",
+        "",
+        paper_table(),
+        "",
+        "- **BASIL**: `basil evolve ENV --seed S` with basil-gp's defaults, S = 0..4; the row",
+        "  is the seed with the median held-out mean (its std, rules, predicates); the time is",
+        "  the median search wall time on one core (the final test excluded).",
+        "- **The paper's printed policy**: the policy the paper prints for the task, in",
+        "  [`paper/`](paper/), evaluated by basil-gp (`basil eval paper/ENV.basil --env ENV",
+        "  --episodes 1000 --seed 1000000`); its claim is the return the paper's table gives",
+        "  for BASIL.",
+    ]
+    if dqn is not None:
+        lines += [
+            f"- **DQN**: Stable-Baselines3 {dqn['versions']['stable-baselines3']} on PyTorch "
+            f"{dqn['versions']['torch']} (CPU, one thread), the",
+            f"  hyperparameters of RL Baselines3 Zoo ({dqn['hyperparameters_source']}), seed "
+            f"{dqn['seed']};",
+            "  the final model after the Zoo's number of timesteps, its greedy action",
+            "  (`predict(obs, deterministic=True)`) on the same 1,000 episodes; parameters are",
+            "  those of the Q-network (the target network is a copy of the same size); the",
+            "  time is the wall time of `model.learn` on one thread.",
+        ]
+    lines += ["", "### BASIL runs", "", *_basil_details(TASKS)]
+    if dqn is not None:
+        lines += ["### DQN runs", "", *_dqn_details(TASKS)]
+    frontier, ablation = frontier_section(), ablation_section()
+    if frontier or ablation:
+        lines += ["## The trade-off study the paper promises", "", *STUDY_INTRO]
+    if frontier:
+        lines += ["", "## Performance against complexity", "", *frontier]
+    if ablation:
+        lines += ["## The MAP-Elites archive against a plain elitist population", "", *ablation]
+    lines += [
+        "",
+        "## Where these figures come from",
+        "",
+        *_provenance_lines(table_names + study_names),
+        "",
+    ]
+    return "\n".join(lines)
