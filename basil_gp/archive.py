@@ -19,7 +19,16 @@ Cell = tuple[int, ...]
 
 
 class AddStatus(enum.IntEnum):
-    """What :meth:`MapElites.add` did with a candidate."""
+    """What :meth:`MapElites.add` did with a candidate.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> archive = MapElites(descriptor=lambda p: (len(p),), bins=(2,), ranges=((0.5, 2.5),))
+        >>> a, b = parse("if s[0] > 0 then 1 else 0"), parse("if s[0] > 1 then 1 else 0")
+        >>> a.fitness.values, b.fitness.values = (1.0,), (2.0,)
+        >>> archive.add(a).name, archive.add(b).name, archive.add(a).name
+        ('NEW', 'IMPROVED', 'NOT_ADDED')
+    """
 
     NOT_ADDED = 0
     IMPROVED = 1
@@ -37,6 +46,15 @@ class ArchiveStats:
         qd_score: sum over elites of ``fitness - qd_offset``.
         obj_max: best fitness, or ``nan`` when empty.
         obj_mean: mean fitness, or ``nan`` when empty.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> archive = MapElites(descriptor=lambda p: (len(p),), bins=(2,), ranges=((0.5, 2.5),))
+        >>> p = parse("if s[0] > 0 then 1 else 0")
+        >>> p.fitness.values = (3.0,)
+        >>> _ = archive.add(p)
+        >>> archive.stats()
+        ArchiveStats(num_elites=1, coverage=0.5, qd_score=3.0, obj_max=3.0, obj_mean=3.0)
     """
 
     num_elites: int

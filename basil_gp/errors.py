@@ -4,7 +4,16 @@ from __future__ import annotations
 
 
 class BasilError(Exception):
-    """Root of every error basil-gp raises on purpose."""
+    """Root of every error basil-gp raises on purpose.
+
+    Example:
+        >>> from basil_gp import get_task
+        >>> try:
+        ...     get_task("CartPole-v9")
+        ... except BasilError as err:
+        ...     print(type(err).__name__, isinstance(err, ValueError))
+        TaskError True
+    """
 
 
 class PolicySyntaxError(BasilError, ValueError):
@@ -16,6 +25,19 @@ class PolicySyntaxError(BasilError, ValueError):
         reason: what is wrong, in words.
         hint: how to fix it, in words (may be empty).
         source_line: the offending line of text.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> try:
+        ...     parse("if s[0] >= 1 then 1 else 0")
+        ... except PolicySyntaxError as err:
+        ...     print(err.line, err.column, err.reason)
+        ...     print(err)
+        1 9 unsupported operator '>='
+        line 1, column 9: unsupported operator '>='
+            if s[0] >= 1 then 1 else 0
+                    ^
+        only '<' and '>' exist in the policy language (no '>=', '<=', '==' or '!=')
     """
 
     def __init__(self, reason: str, *, line: int, column: int, source_line: str, hint: str = ""):
@@ -49,12 +71,36 @@ def _rebuild_syntax_error(reason, line, column, source_line, hint):
 
 
 class PolicyTaskError(BasilError, ValueError):
-    """A policy that does not fit a task (a dimension or an action out of range)."""
+    """A policy that does not fit a task (a dimension or an action out of range).
+
+    Example:
+        >>> from basil_gp import parse
+        >>> parse("if s[0] > 0 then 5 else 0", task="CartPole-v1")
+        Traceback (most recent call last):
+        ...
+        basil_gp.errors.PolicyTaskError: rule 1 picks action 5, but CartPole-v1 has actions 0 to 1
+    """
 
 
 class TaskError(BasilError, ValueError):
-    """A task that basil-gp cannot evaluate: unknown id or unsupported spaces."""
+    """A task that basil-gp cannot evaluate: unknown id or unsupported spaces.
+
+    Example:
+        >>> from basil_gp import get_task
+        >>> get_task("CartPole-v9")
+        Traceback (most recent call last):
+        ...
+        basil_gp.errors.TaskError: unknown task id 'CartPole-v9'. Did you mean 'CartPole-v1', ...
+    """
 
 
 class ConfigError(BasilError, ValueError):
-    """A configuration key or value that is not allowed."""
+    """A configuration key or value that is not allowed.
+
+    Example:
+        >>> from basil_gp import make_toolbox
+        >>> make_toolbox("CartPole-v1", max_rule=3)
+        Traceback (most recent call last):
+        ...
+        basil_gp.errors.ConfigError: unknown setting(s) max_rule; allowed: ...
+    """

@@ -44,11 +44,26 @@ RESUME_HINT = "the run can be resumed from its last checkpoint"
 
 
 class WorkerError(BasilError, RuntimeError):
-    """A worker process died (killed, out of memory, crashed) and its work is lost."""
+    """A worker process died (killed, out of memory, crashed) and its work is lost.
+
+    Example:
+        >>> import os
+        >>> with ProcessPoolMap(1) as pool:
+        ...     try:
+        ...         pool(os._exit, [1])  # the worker exits at once, without a result
+        ...     except WorkerError as err:
+        ...         print(str(err).split(" (")[0])
+        a worker process of the pool of 1 died before it finished its chunk
+    """
 
 
 class MissingExtraError(BasilError, ImportError):
-    """An optional dependency that is not installed; the message says what to install."""
+    """An optional dependency that is not installed; the message says what to install.
+
+    Example:
+        >>> issubclass(MissingExtraError, ImportError)  # ``except ImportError`` catches it
+        True
+    """
 
 
 class ProcessPoolMap:

@@ -81,6 +81,15 @@ class PolicyFitness(base.Fitness):
     """Single-objective, maximised fitness (DEAP ``weights = (1.0,)``).
 
     Defined at module level so policies pickle without ``deap.creator``.
+
+    Example:
+        >>> import pickle
+        >>> p = Policy([Rule((Predicate(0, ">", 0.0),), 1)])
+        >>> p.fitness.valid
+        False
+        >>> p.fitness.values = (3.0,)
+        >>> p.fitness > PolicyFitness((2.0,)), pickle.loads(pickle.dumps(p)).fitness.values
+        (True, (3.0,))
     """
 
     weights = (1.0,)

@@ -28,7 +28,12 @@ _MARK = (200, 40, 40)
 
 
 class MissingExtraError(BasilError, ImportError):
-    """An optional dependency is not installed; the message says what to install."""
+    """An optional dependency is not installed; the message says what to install.
+
+    Example:
+        >>> issubclass(MissingExtraError, ImportError), INSTALL_HINT
+        (True, 'pip install "basil-gp[render]"')
+    """
 
 
 def _require_render_deps():
