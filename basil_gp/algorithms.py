@@ -1,6 +1,18 @@
 """BASIL, the paper's Algorithm 1, written the way DEAP writes its algorithms.
 
 Copy :func:`basil` and change it: it only calls what the toolbox registers.
+
+Example:
+    >>> import basil_gp as bg
+    >>> tb = bg.make_toolbox("CartPole-v1", seed=0)
+    >>> archive, logbook = bg.algorithms.basil(tb.population(n=20), tb, tb.archive(), ngen=3,
+    ...                                        cxpb=0.5, mutpb=0.9, n_elites=5, verbose=False)
+    >>> len(logbook), logbook.select("gen")
+    (3, [1, 2, 3])
+    >>> best = bg.algorithms.select_final(archive, tb, episodes=10)
+    >>> validation = bg.evaluate(best, "CartPole-v1", seeds=range(500_000, 500_010))
+    >>> best.validation == float(validation.mean())
+    True
 """
 
 from __future__ import annotations

@@ -34,12 +34,27 @@ def search_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
 
 
 def validation_seeds(episodes: int) -> np.ndarray:
-    """Seeds of the validation episodes: 500,000 + i."""
+    """Seeds of the validation episodes: 500,000 + i.
+
+    Example:
+        >>> validation_seeds(3)
+        array([500000, 500001, 500002])
+    """
     return VALIDATION_SEED + np.arange(episodes)
 
 
 def test_seeds(episodes: int = 1000) -> np.ndarray:
-    """Seeds of the reported held-out test episodes: 1,000,000 + i."""
+    """Seeds of the reported held-out test episodes: 1,000,000 + i.
+
+    Example:
+        >>> from basil_gp import evaluate, parse
+        >>> seeds = test_seeds(1000)
+        >>> int(seeds[0]), int(seeds[-1])
+        (1000000, 1000999)
+        >>> returns = evaluate(parse("if s[3] > 0 then 1 else 0"), "CartPole-v1", seeds=seeds)
+        >>> returns.shape
+        (1, 1000)
+    """
     return TEST_SEED + np.arange(episodes)
 
 
@@ -51,6 +66,15 @@ def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
 
     Returns the returns ``[P, E]`` and, when asked for, the mean of each state variable
     over every visited state ``[P, D]``. A module-level function, so it pickles.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> p = parse("if s[2] > 0 then 1 else 0")
+        >>> rollout_chunk(("CartPole-v1", [p], [0, 1], False, None))
+        (array([[41., 51.]]), None)
+        >>> returns, behaviour = rollout_chunk(("CartPole-v1", [p], [0, 1], True, None))
+        >>> behaviour.shape
+        (1, 4)
     """
     from .engine import evaluate
 
@@ -73,6 +97,16 @@ class Evaluator:
         behaviour: also record each policy's mean visited state (for descriptors).
         chunk_size: policies per batched rollout (0: the whole population at once).
         max_batch: most simultaneous environments inside one rollout.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> evaluator = Evaluator("CartPole-v1", lam=1.0)
+        >>> p = parse("if s[2] > 0 then 1 else 0")
+        >>> evaluator([p], [0, 1]), p.mean_return, p.fitness.values, p.n_episodes
+        (1, 46.0, (45.0,), 2)
+        >>> _ = evaluator([p], [2, 3])  # merged: the estimate now rests on 4 episodes
+        >>> p.mean_return, p.n_episodes
+        (40.75, 4)
     """
 
     task: str

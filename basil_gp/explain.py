@@ -37,6 +37,12 @@ class TraceStep:
         action: the action taken.
         action_name: its documented name (the integer as text where the task has none).
         reward: the return so far, this step's reward included.
+
+    Example:
+        >>> from basil_gp.language import parse
+        >>> first = trace(parse("if s[3] > 0 then 1 else 0"), "CartPole-v1", steps=1).steps[0]
+        >>> first.step, first.rule, first.action_name, first.reward
+        (0, None, 'push_left', 1.0)
     """
 
     step: int
@@ -71,6 +77,14 @@ class Trace:
         policy: the policy traced (for the rule texts of :meth:`format`).
         terminated: the episode reached a terminal state.
         truncated: the time limit ended it.
+
+    Example:
+        >>> from basil_gp.language import parse
+        >>> t = trace(parse("if s[3] > 0 then 1 else 0"), "CartPole-v1", seed=0)
+        >>> t.episode_return == len(t.steps), t.terminated, t.truncated
+        (True, True, False)
+        >>> sorted(t.to_dict())
+        ['env', 'return', 'seed', 'steps']
     """
 
     env: str
@@ -193,6 +207,17 @@ def run_episode(
     every step (``k`` = steps taken), with the 1-based rule that fires on the state now
     reached (``None``: the fallback) and the return so far;
     :func:`basil_gp.render.render_gif` grabs its frames there.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from basil_gp.language import parse
+        >>> env = gym.make("CartPole-v1")
+        >>> seen = []
+        >>> t = run_episode(env, parse("if s[3] > 0 then 1 else 0"), "CartPole-v1", steps=3,
+        ...                 on_state=lambda k, env, rule, reward: seen.append((k, reward)))
+        >>> env.close()
+        >>> seen
+        [(0, 0.0), (1, 1.0), (2, 2.0), (3, 3.0)]
     """
     spec = get_task(task)
     obs, _ = env.reset(seed=int(seed))
@@ -247,6 +272,17 @@ class RuleUsage:
         steps: total steps over every episode (``sum(counts) + fallback``).
         returns: the return of every episode, episode 0 first.
         policy: the policy counted.
+
+    Example:
+        >>> from basil_gp.language import parse
+        >>> u = rule_usage(parse("if s[3] > 0 then 1 else 0"), "CartPole-v1", episodes=5)
+        >>> u.counts[0] + u.fallback == u.steps, len(u.returns), u.never_fired
+        (True, 5, ())
+        >>> print(u.format())
+        rule usage on CartPole-v1: 1087 steps in 5 episodes (reset seeds 1000000 to 1000004)
+        rule 1     550   50.6%  pole_angular_velocity > 0.0 -> push_right
+        else       537   49.4%  -> push_left
+        every rule fired
     """
 
     env: str
@@ -366,6 +402,15 @@ class PruneReport:
             when there was nothing to check).
         mean_before: the mean return of the original on the episodes.
         mean_after: the mean return of the pruned candidate (``None``: none was built).
+
+    Example:
+        >>> from basil_gp.language import parse
+        >>> _, report = prune_unused(parse("if s[0] > 10 then 0 elif s[3] > 0 then 1 else 0"),
+        ...                          "CartPole-v1", episodes=5)
+        >>> report.pruned, report.removed, report.mean_before == report.mean_after
+        (True, (1,), True)
+        >>> print(report.format())  # doctest: +ELLIPSIS
+        dropped rule 1: never fired in 5 episodes of CartPole-v1 ...
     """
 
     usage: RuleUsage

@@ -101,7 +101,22 @@ def to_json(policy: Policy, task: str | TaskSpec | None = None) -> str:
 
 
 def from_json(text: str) -> Policy:
-    """The policy of a document written by :func:`to_json`."""
+    """The policy of a document written by :func:`to_json`.
+
+    Raises:
+        BasilError: the text is not such a document.
+
+    Example:
+        >>> from basil_gp import parse, unparse
+        >>> text = to_json(parse("if s[2] > 0 then 1 else 0"), "CartPole-v1")
+        >>> print(unparse(from_json(text)), end="")
+        if s[2] > 0.0 then 1
+        else 0
+        >>> from_json('{"format": "something else"}')
+        Traceback (most recent call last):
+        ...
+        basil_gp.errors.BasilError: not a basil-gp policy document: 'format' is not ...
+    """
     try:
         doc = json.loads(text)
         if doc.get("format") != JSON_FORMAT:

@@ -25,7 +25,13 @@ _KEYWORDS = {"IF": "if", "ELIF": "elif", "ELSE": "else", "THEN": "then", "AND": 
 
 
 def grammar_path() -> Path:
-    """Where the grammar file lives (shipped inside the wheel, or in the checkout)."""
+    """Where the grammar file lives (shipped inside the wheel, or in the checkout).
+
+    Example:
+        >>> path = grammar_path()
+        >>> path.name, "start" in path.read_text(encoding="utf-8")
+        ('policy.lark', True)
+    """
     for place in _GRAMMAR_PLACES:
         if place.is_file():
             return place

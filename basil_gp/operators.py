@@ -87,13 +87,26 @@ class SearchSpace:
 
 
 def random_predicate(rng: random.Random, space: SearchSpace) -> Predicate:
-    """A predicate over a random variable, operator and threshold of the set."""
+    """A predicate over a random variable, operator and threshold of the set.
+
+    Example:
+        >>> space = SearchSpace(thresholds=((-1.0, 0.0, 1.0),) * 2, n_actions=3)
+        >>> random_predicate(random.Random(0), space)
+        Predicate(dim=1, op='>', threshold=-1.0)
+    """
     dim = rng.randrange(space.obs_dim)
     return Predicate(dim, rng.choice(OPS), rng.choice(space.thresholds[dim]))
 
 
 def random_rule(rng: random.Random, space: SearchSpace) -> Rule:
-    """A rule with 1..``max_predicates`` random predicates and a random action."""
+    """A rule with 1..``max_predicates`` random predicates and a random action.
+
+    Example:
+        >>> space = SearchSpace(thresholds=((-1.0, 0.0, 1.0),) * 2, n_actions=3)
+        >>> rule = random_rule(random.Random(0), space)
+        >>> 1 <= len(rule.predicates) <= space.max_predicates, rule.action in (0, 1, 2)
+        (True, True)
+    """
     size = rng.randint(1, space.max_predicates)
     return Rule(
         tuple(random_predicate(rng, space) for _ in range(size)), rng.randrange(space.n_actions)
@@ -120,7 +133,18 @@ def random_policy(rng: random.Random, space: SearchSpace, n_rules: int | None = 
 
 
 def neighbour_threshold(rng: random.Random, values: Sequence[float], current: float) -> float:
-    """A value next to ``current`` in the sorted set ``values`` (one step up or down)."""
+    """A value next to ``current`` in the sorted set ``values`` (one step up or down).
+
+    A ``current`` from outside the set (a hand-written seed) steps onto the nearest value
+    below or above it.
+
+    Example:
+        >>> rng = random.Random(0)
+        >>> neighbour_threshold(rng, (0.0, 0.1, 0.2), 0.1) in (0.0, 0.2)
+        True
+        >>> neighbour_threshold(rng, (0.0, 0.1, 0.2), 0.0), neighbour_threshold(rng, (0.0,), 5.0)
+        (0.1, 0.0)
+    """
     if len(values) == 1:
         return values[0]
     i = bisect.bisect_left(values, current)
@@ -132,7 +156,14 @@ def neighbour_threshold(rng: random.Random, values: Sequence[float], current: fl
 
 
 def mut_predicate(rng: random.Random, space: SearchSpace, rule: Rule) -> Rule:
-    """Change one predicate of ``rule``: its variable, its operator or its threshold."""
+    """Change one predicate of ``rule``: its variable, its operator or its threshold.
+
+    Example:
+        >>> space = SearchSpace(thresholds=((-1.0, 0.0, 1.0),) * 2, n_actions=3)
+        >>> rule = Rule((Predicate(0, ">", 0.0),), 1)
+        >>> mut_predicate(random.Random(0), space, rule)
+        Rule(predicates=(Predicate(dim=0, op='>', threshold=-1.0),), action=1)
+    """
     preds = list(rule.predicates)
     k = rng.randrange(len(preds))
     old = preds[k]

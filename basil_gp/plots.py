@@ -19,7 +19,21 @@ def _pyplot():
 
 
 def archive_heatmap(archive: MapElites, path: str | Path, title: str = "archive") -> None:
-    """Cells by descriptor, coloured by fitness (the first two axes of the grid)."""
+    """Cells by descriptor, coloured by fitness (the first two axes of the grid).
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> from basil_gp import make_toolbox
+        >>> tb = make_toolbox("CartPole-v1", seed=0)
+        >>> population = tb.population(n=10)
+        >>> _ = tb.evaluate_population(population, 1)
+        >>> archive = tb.archive()
+        >>> _ = archive.update(population)
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "archive.png"
+        >>> archive_heatmap(archive, path, title="CartPole-v1")
+        >>> path.read_bytes()[:4]
+        b'\\x89PNG'
+    """
     plt = _pyplot()
     bins = archive.bins + (1,) * max(0, 2 - len(archive.bins))
     grid = np.full(bins[:2], np.nan)
@@ -44,7 +58,19 @@ def archive_heatmap(archive: MapElites, path: str | Path, title: str = "archive"
 
 
 def progress(logbook, path: str | Path, title: str = "progress") -> None:
-    """Best fitness, best return and validation mean per generation."""
+    """Best fitness, best return and validation mean per generation.
+
+    Example:
+        >>> import tempfile, pathlib
+        >>> from basil_gp import algorithms, make_toolbox
+        >>> tb = make_toolbox("CartPole-v1", seed=0)
+        >>> _, logbook = algorithms.basil(tb.population(n=10), tb, tb.archive(), ngen=2,
+        ...                               cxpb=0.5, mutpb=0.5, n_elites=3, verbose=False)
+        >>> path = pathlib.Path(tempfile.mkdtemp()) / "progress.png"
+        >>> progress(logbook, path)
+        >>> path.stat().st_size > 0
+        True
+    """
     plt = _pyplot()
     gens = [r["gen"] for r in logbook]
     fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
