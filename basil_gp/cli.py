@@ -184,6 +184,7 @@ _EVOLVE_KEYS = (
     "patience",
     "validation_episodes",
     "test_episodes",
+    "test_elites",
     "checkpoint_every",
     "workers",
     "dask",
@@ -367,6 +368,12 @@ def build_parser() -> argparse.ArgumentParser:
         dest="test_episodes",
         type=int,
         help="held-out test episodes for the report (1000)",
+    )
+    p.add_argument(
+        "--test-elites",
+        dest="test_elites",
+        type=int,
+        help="held-out test of only the N fittest elites in archive.json (all; LunarLander 20)",
     )
     p.add_argument(
         "--checkpoint-every",

@@ -41,6 +41,7 @@ class RunConfig:
     patience: int | None = None
     validation_episodes: int | None = None
     test_episodes: int = 1000
+    test_elites: int | None = None
     checkpoint_every: int = 10
     workers: int = 1
     dask: str | None = None
@@ -77,6 +78,7 @@ class RunConfig:
             "elites",
             "patience",
             "validation_episodes",
+            "test_elites",
         ]
         for key in positive + optional_positive:
             value = getattr(self, key)

@@ -13,7 +13,7 @@ BEHAVIOUR_DIMS: dict[str, tuple[int, ...]] = {
     "CartPole-v1": (2, 0),
     "MountainCar-v0": (0, 1),
     "Acrobot-v1": (4, 5),
-    "LunarLander-v3": (0, 4),
+    "LunarLander-v3": (0, 3),  # mean x (which side it flies) and vy (how fast it descends)
 }
 
 

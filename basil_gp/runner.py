@@ -173,7 +173,7 @@ def evolve(
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
     best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
-    _test_elites(archive, toolbox, seeds)
+    _test_elites(archive, toolbox, seeds, _test_elites_limit(config, spec))
     result = RunResult(best, test_returns, archive, logbook, generations, search_time, out, config)
     write_artefacts(result)
     return result
@@ -196,8 +196,23 @@ def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
     return toolbox.seed_population(texts, config.population)
 
 
-def _test_elites(archive: MapElites, toolbox, seeds) -> None:
-    elites = [elite for _, elite in archive.items()]
+# Tasks whose episodes are slow to run (no vectorised kernel): only the fittest elites
+# get the held-out test in archive.json, unless test_elites says otherwise.
+DEFAULT_TEST_ELITES = {"LunarLander-v3": 20}
+
+
+def _test_elites_limit(config: RunConfig, spec) -> int | None:
+    """How many elites, fittest first, get the held-out test (``None``: all)."""
+    if config.test_elites is not None:
+        return config.test_elites
+    return DEFAULT_TEST_ELITES.get(spec.id)
+
+
+def _test_elites(archive: MapElites, toolbox, seeds, limit: int | None = None) -> None:
+    if limit is None:
+        elites = [elite for _, elite in archive.items()]
+    else:
+        elites = archive.top(limit)
     returns, _ = toolbox.evaluator.returns(elites, seeds, map=toolbox.map)
     for elite, row in zip(elites, returns):
         elite.test = {"mean": float(row.mean()), "std": float(row.std())}

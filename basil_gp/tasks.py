@@ -61,13 +61,15 @@ _KNOWN: dict[str, dict] = {
             "right_leg_contact",
         ),
         action_names=("noop", "fire_left", "fire_main", "fire_right"),
+        # Covering the 1st to 99th percentiles of the states Gymnasium's heuristic lander
+        # visits, on steps fine enough for control (issue 9).
         ranges=(
-            (-1.0, 1.0, 0.1),
-            (-0.2, 1.6, 0.1),
-            (-2.0, 2.0, 0.2),
-            (-2.0, 1.0, 0.1),
-            (-1.0, 1.0, 0.1),
-            (-2.0, 2.0, 0.2),
+            (-1.0, 1.0, 0.05),
+            (-0.1, 1.5, 0.05),
+            (-1.0, 1.0, 0.05),
+            (-1.5, 0.5, 0.05),
+            (-0.5, 0.5, 0.02),
+            (-1.0, 1.0, 0.05),
             (0.5, 0.5, 1.0),
             (0.5, 0.5, 1.0),
         ),
@@ -155,7 +157,8 @@ def _spec_for(task_id: str) -> TaskSpec:
         raise TaskError(f"unknown task id {task_id!r}.{hint}") from None
     try:
         env = gym.make(task_id)
-    except ImportError as exc:
+    except (ImportError, gym.error.DependencyNotInstalled) as exc:
+        # Gymnasium's DependencyNotInstalled is not an ImportError
         raise TaskError(_missing_extra_message(task_id, exc)) from None
     except Exception as exc:  # pragma: no cover - environment constructors vary
         raise TaskError(f"cannot create {task_id!r}: {exc}") from None
@@ -193,10 +196,10 @@ def _spec_for(task_id: str) -> TaskSpec:
 
 
 def _missing_extra_message(task_id: str, exc: Exception) -> str:
-    if "box2d" in str(exc).lower() or "Box2D" in str(exc):
+    if "box2d" in str(exc).lower():
         return (
-            f"{task_id} needs Box2D, which is not installed. "
-            'Install it with: pip install "basil-gp[box2d]"'
+            f"{task_id} needs Box2D, which is not installed; install the box2d extra: "
+            'pip install "basil-gp[box2d]" (that is, gymnasium[box2d])'
         )
     return f"{task_id} needs a package that is not installed: {exc}"
 

@@ -24,6 +24,11 @@ TASK_DEFAULTS: dict[str, dict] = {
     "CartPole-v1": dict(max_rules=2, lam=1.0),
     "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3),
     "Acrobot-v1": dict(max_rules=5, lam=0.25),
+    # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so more
+    # episodes, fewer validation episodes, room for a heuristic's rules (issue 9).
+    "LunarLander-v3": dict(
+        max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
+    ),
 }
 BASE_DEFAULTS = dict(
     n_rules=None,
