@@ -69,10 +69,22 @@ def load() -> str:
 
 
 def cpu_seconds() -> float:
-    """User + system CPU time of this process and its finished children."""
-    own = resource.getrusage(resource.RUSAGE_SELF)
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    """User + system CPU time of this process and every process below it, now."""
+    try:
+        import psutil
+    except ImportError:  # finished children only
+        own = resource.getrusage(resource.RUSAGE_SELF)
+        children = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    me = psutil.Process()
+    total = 0.0
+    for proc in [me, *me.children(recursive=True)]:
+        try:
+            times = proc.cpu_times()
+        except psutil.Error:
+            continue
+        total += times.user + times.system
+    return total
 
 
 def make_work_map(args):
@@ -92,12 +104,13 @@ def make_work_map(args):
     return pool, pool.close
 
 
-def progress_line(gen, record, archive, started) -> None:
+def progress_line(gen, record, archive, started, cpu: dict) -> None:
+    cpu["search"] = cpu_seconds() - cpu["start"]
     print(
         f"  gen {gen:3d}  best fitness {record['best']:7.2f}  return {record['return']:7.2f}  "
         f"val {record['val']:7.2f}  rules {record['rules']:2d}  predicates "
         f"{record['predicates']:2d}  archive {len(archive):3d}  "
-        f"{time.perf_counter() - started:6.0f} s",
+        f"{time.perf_counter() - started:6.0f} s  cpu {cpu['search']:6.0f} s",
         flush=True,
     )
 
@@ -149,11 +162,11 @@ def main(argv=None) -> int:
     tmp = tempfile.TemporaryDirectory() if args.out is None else None
     out = args.out or Path(tmp.name) / "run"
     started = time.perf_counter()
-    cpu_start = cpu_seconds()
+    cpu = {"start": cpu_seconds(), "search": 0.0}
     try:
         result = evolve(
             config, out, map=work_map,
-            progress=lambda g, r, a: progress_line(g, r, a, started),
+            progress=lambda g, r, a: progress_line(g, r, a, started, cpu),
         )
         seed_returns = None
         if not args.no_seed:
@@ -163,11 +176,8 @@ def main(argv=None) -> int:
             )[0]
     finally:
         close()
-    cpu_used = cpu_seconds() - cpu_start
     total = time.perf_counter() - started
     print(f"load at end: {load()}")
-    print(f"CPU time of this benchmark (all processes, search and tests): {cpu_used:.0f} s "
-          f"in {total:.0f} s wall ({cpu_used / total:.2f} cores busy on average)")
 
     best = result.best
     print()
@@ -185,7 +195,10 @@ def main(argv=None) -> int:
     n_val = config.validation_episodes or defaults["validation_episodes"]
     print(f"validation      {best.validation:.2f} ({n_val} episodes, seeds 500000+)")
     print(f"search          {result.generations} generations in {result.wall_time:.0f} s "
-          f"({result.wall_time / 60:.1f} min, final test excluded)")
+          f"({result.wall_time / 60:.1f} min, final test excluded); {cpu['search']:.0f} CPU "
+          f"seconds in all processes (on average {cpu['search'] / result.wall_time:.2f} of the "
+          f"{os.cpu_count()} cores)")
+    print(f"whole benchmark {total:.0f} s wall with the final tests")
     met = (result.test_mean >= TARGET_MEAN and best.n_rules <= TARGET_RULES
            and result.wall_time <= TARGET_SECONDS)
     print(f"target          mean ≥ {TARGET_MEAN:g}, ≤ {TARGET_RULES} rules, ≤ "
