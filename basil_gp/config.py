@@ -112,7 +112,22 @@ _ALIASES = {"lambda": "lam", "max-rules": "max_rules"}
 
 
 def load_toml(path: str | Path) -> dict:
-    """The settings in a TOML file, keys checked against :class:`RunConfig`."""
+    """The settings in a TOML file, keys checked against :class:`RunConfig`.
+
+    ``lambda`` and dashed keys (``max-rules``) are accepted for ``lam`` and ``max_rules``.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "run.toml"
+        >>> _ = path.write_text('population = 50\\nlambda = 0.5\\nmax-rules = 3\\n')
+        >>> load_toml(path)
+        {'population': 50, 'lam': 0.5, 'max_rules': 3}
+        >>> _ = path.write_text('popsize = 50\\n')
+        >>> load_toml(path)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.errors.ConfigError: ...run.toml: unknown key 'popsize'; allowed keys: ...
+    """
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:

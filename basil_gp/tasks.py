@@ -287,7 +287,16 @@ def check_policy_fits(policy, task: str | TaskSpec) -> None:
 
 
 def policy_task_problems(policy, task: str | TaskSpec) -> list[str]:
-    """Every way ``policy`` does not fit ``task``, in words (empty when it fits)."""
+    """Every way ``policy`` does not fit ``task``, in words (empty when it fits).
+
+    Example:
+        >>> from basil_gp.policy import Policy, Predicate, Rule
+        >>> bad = Policy([Rule((Predicate(7, ">", 0.0),), 3)])
+        >>> for problem in policy_task_problems(bad, "CartPole-v1"):
+        ...     print(problem)
+        rule 1 uses s[7], but CartPole-v1 has state variables s[0] to s[3]
+        rule 1 picks action 3, but CartPole-v1 has actions 0 to 1
+    """
     spec = get_task(task)
     problems = []
     for number, rule in enumerate(policy, start=1):

@@ -51,13 +51,28 @@ BASE_DEFAULTS = dict(
 
 
 def task_defaults(task: str | TaskSpec) -> dict:
-    """The default configuration for ``task`` (base defaults plus the task's own)."""
+    """The default configuration for ``task`` (base defaults plus the task's own).
+
+    Example:
+        >>> defaults = task_defaults("CartPole-v1")
+        >>> sorted(defaults) == sorted(BASE_DEFAULTS), defaults["descriptor"]
+        (True, 'structure')
+    """
     spec = get_task(task)
     return {**BASE_DEFAULTS, **TASK_DEFAULTS.get(spec.id, {})}
 
 
 def sel_tournament(individuals: Sequence[Policy], k: int, rng: random.Random, tournsize: int = 3):
-    """DEAP's tournament selection, drawing from ``rng`` instead of the global ``random``."""
+    """DEAP's tournament selection, drawing from ``rng`` instead of the global ``random``.
+
+    Example:
+        >>> population = [parse(f"if s[0] > {i} then 1 else 0") for i in range(5)]
+        >>> for i, p in enumerate(population):
+        ...     p.fitness.values = (float(i),)
+        >>> chosen = sel_tournament(population, 3, random.Random(0), tournsize=5)
+        >>> [p.fitness.values[0] for p in chosen]
+        [4.0, 3.0, 4.0]
+    """
     chosen = []
     for _ in range(k):
         aspirants = [rng.choice(individuals) for _ in range(tournsize)]
