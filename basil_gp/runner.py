@@ -34,12 +34,30 @@ CONFIG = "config.json"
 
 
 class RunDirError(BasilError):
-    """An output directory that cannot take this run, or a checkpoint that cannot be read."""
+    """An output directory that cannot take this run, or a checkpoint that cannot be read.
+
+    Example:
+        >>> import tempfile
+        >>> read_checkpoint(tempfile.mkdtemp())  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.runner.RunDirError: ... holds no checkpoint (checkpoint.pkl); nothing to resume
+    """
 
 
 @dataclass
 class RunResult:
-    """What a finished run leaves: the chosen policy, its test figures and the archive."""
+    """What a finished run leaves: the chosen policy, its test figures and the archive.
+
+    Example:
+        >>> from basil_gp.language import parse
+        >>> result = RunResult(
+        ...     best=parse("if s[2] > 0 then 1 else 0"), test_returns=np.array([500.0, 480.0]),
+        ...     archive=None, logbook=None, generations=5, wall_time=1.5,
+        ...     out=Path("runs/demo"), config=RunConfig(env="CartPole-v1"))
+        >>> result.test_mean, result.test_std
+        (490.0, 10.0)
+    """
 
     best: Policy
     test_returns: np.ndarray
@@ -62,7 +80,13 @@ class RunResult:
 
 
 def default_out_dir(env: str) -> Path:
-    """``runs/<env>-<timestamp>``."""
+    """``runs/<env>-<timestamp>``.
+
+    Example:
+        >>> out = default_out_dir("CartPole-v1")
+        >>> out.parent, out.name.startswith("CartPole-v1-")
+        (PosixPath('runs'), True)
+    """
     return Path("runs") / f"{env}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
@@ -83,6 +107,18 @@ def evolve(
             one an uninterrupted run with the same seed gives.
         progress: ``f(gen, record, archive)`` after every generation.
         map: a map for evaluation chunks (a process pool, Dask); default: in process.
+
+    Example:
+        >>> import tempfile
+        >>> out = Path(tempfile.mkdtemp()) / "run"
+        >>> config = RunConfig(env="CartPole-v1", population=10, generations=2,
+        ...                    validation_episodes=10, test_episodes=10)
+        >>> result = evolve(config, out)
+        >>> result.generations, len(result.test_returns)
+        (2, 10)
+        >>> sorted(path.name for path in out.iterdir())  # doctest: +NORMALIZE_WHITESPACE
+        ['archive.json', 'archive.png', 'best.basil', 'checkpoint.pkl', 'config.json',
+         'logbook.csv', 'progress.png', 'report.md']
     """
     out = Path(out)
     if resume:
@@ -237,7 +273,17 @@ def _claim(out: Path, config: RunConfig) -> None:
 
 
 def read_checkpoint(out: str | Path) -> dict:
-    """The state in ``out/checkpoint.pkl``, or a :class:`RunDirError` that says why not."""
+    """The state in ``out/checkpoint.pkl``, or a :class:`RunDirError` that says why not.
+
+    Example:
+        >>> import tempfile
+        >>> out = Path(tempfile.mkdtemp())
+        >>> _ = (out / CHECKPOINT).write_bytes(b"not a pickle")
+        >>> read_checkpoint(out)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.runner.RunDirError: the checkpoint ... is corrupted (UnpicklingError); ...
+    """
     path = Path(out) / CHECKPOINT
     if not path.exists():
         raise RunDirError(f"{out} holds no checkpoint ({CHECKPOINT}); nothing to resume")
@@ -257,7 +303,24 @@ def read_checkpoint(out: str | Path) -> dict:
 
 
 def write_artefacts(result: RunResult) -> None:
-    """best.basil, archive.json, logbook.csv, archive.png, progress.png, report.md."""
+    """best.basil, archive.json, logbook.csv, archive.png, progress.png, report.md.
+
+    Example:
+        >>> import tempfile
+        >>> from deap import tools
+        >>> from basil_gp.language import parse
+        >>> from basil_gp.toolbox import make_toolbox
+        >>> logbook = tools.Logbook()
+        >>> logbook.record(gen=1, best=40.0, mean=30.0, val=41.0, **{"return": 41.0})
+        >>> result = RunResult(
+        ...     best=parse("if s[2] > 0 then 1 else 0"), test_returns=np.array([41.0, 51.0]),
+        ...     archive=make_toolbox("CartPole-v1").archive(), logbook=logbook, generations=1,
+        ...     wall_time=0.1, out=Path(tempfile.mkdtemp()), config=RunConfig(env="CartPole-v1"))
+        >>> write_artefacts(result)
+        >>> sorted(path.name for path in result.out.iterdir())  # doctest: +NORMALIZE_WHITESPACE
+        ['archive.json', 'archive.png', 'best.basil', 'logbook.csv', 'progress.png',
+         'report.md']
+    """
     from . import plots
 
     out, spec = result.out, get_task(result.config.env)
@@ -270,7 +333,19 @@ def write_artefacts(result: RunResult) -> None:
 
 
 def logbook_csv(logbook) -> str:
-    """The logbook as CSV (one row per generation)."""
+    """The logbook as CSV (one row per generation).
+
+    Example:
+        >>> from deap import tools
+        >>> logbook = tools.Logbook()
+        >>> logbook.header = ("gen", "val")
+        >>> logbook.record(gen=1, val=41.5)
+        >>> logbook.record(gen=2, val=60.0)
+        >>> print(logbook_csv(logbook).replace("\\r", ""), end="")
+        gen,val
+        1,41.5
+        2,60.0
+    """
     buffer = io.StringIO()
     fields = list(logbook.header) if logbook.header else sorted(logbook[0]) if logbook else []
     writer = csv.DictWriter(buffer, fieldnames=fields, extrasaction="ignore")
@@ -281,7 +356,24 @@ def logbook_csv(logbook) -> str:
 
 
 def summary_lines(result: RunResult) -> list[str]:
-    """The end-of-run summary the CLI prints."""
+    """The end-of-run summary the CLI prints.
+
+    Example:
+        >>> from basil_gp.language import parse
+        >>> result = RunResult(
+        ...     best=parse("if s[3] > 0 then 1 else 0"), test_returns=np.array([500.0, 500.0]),
+        ...     archive=None, logbook=None, generations=5, wall_time=0.61,
+        ...     out=Path("runs/demo"), config=RunConfig(env="CartPole-v1"))
+        >>> print("\\n".join(summary_lines(result)))  # doctest: +ELLIPSIS
+        best policy (1 rule, 1 predicate):
+        <BLANKLINE>
+            if pole_angular_velocity > 0.0 then push_right
+            else push_left
+        <BLANKLINE>
+        test return   500.00 ± 0.00 over 2 held-out episodes (seeds 1000000+); solved ...
+        search        5 generations in 0.6 s
+        written to    runs/demo/
+    """
     spec = get_task(result.config.env)
     best = result.best
     solved = spec.reward_threshold is not None and result.test_mean >= spec.reward_threshold
@@ -303,7 +395,21 @@ def _plural(n: int, word: str) -> str:
 
 
 def report_markdown(result: RunResult) -> str:
-    """report.md: the run's config, its results table and the best policy."""
+    """report.md: the run's config, its results table and the best policy.
+
+    Example:
+        >>> from basil_gp.language import parse
+        >>> from basil_gp.toolbox import make_toolbox
+        >>> result = RunResult(
+        ...     best=parse("if s[3] > 0 then 1 else 0"), test_returns=np.array([500.0, 500.0]),
+        ...     archive=make_toolbox("CartPole-v1").archive(), logbook=None, generations=5,
+        ...     wall_time=0.61, out=Path("runs/demo"), config=RunConfig(env="CartPole-v1"))
+        >>> report = report_markdown(result)
+        >>> print(report.splitlines()[0])
+        # basil-gp run: CartPole-v1
+        >>> "| held-out test return | 500.00 ± 0.00 (2 episodes) |" in report
+        True
+    """
     spec = get_task(result.config.env)
     cfg = {k: v for k, v in result.config.to_dict().items() if v not in (None, [], "")}
     rows = "\n".join(f"| `{k}` | `{v}` |" for k, v in cfg.items())
