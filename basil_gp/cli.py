@@ -17,7 +17,12 @@ _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
 
 
 def command(name: str):
-    """Register the handler of ``basil <name>``."""
+    """Register the handler of ``basil <name>``.
+
+    Example:
+        >>> _COMMANDS["verify"] is run_verify
+        True
+    """
 
     def register(func):
         _COMMANDS[name] = func
@@ -27,7 +32,15 @@ def command(name: str):
 
 
 def load_policy(path: str, env=None):
-    """Parse the policy file at ``path`` (names resolved against ``env``)."""
+    """Parse the policy file at ``path`` (names resolved against ``env``).
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "p.basil"
+        >>> _ = path.write_text("if s[3] > 0 then 1 elif s[3] > 1 then 0 else 0")
+        >>> load_policy(str(path), "CartPole-v1").n_rules
+        2
+    """
     from .language import parse
 
     return parse(read_policy_text(path), task=env)
@@ -38,6 +51,21 @@ def load_policy(path: str, env=None):
 
 @command("verify")
 def run_verify(args: argparse.Namespace) -> int:
+    """``basil verify FILE [--env ENV]``: 0 when valid (lints are warnings), 1 when not.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "p.basil"
+        >>> _ = path.write_text("if s[3] > 0 then 1 elif s[3] > 1 then 0 else 0")
+        >>> main(["verify", str(path), "--env", "CartPole-v1"])
+        syntax: ok
+        round trip: ok
+        fixed point: ok
+        task CartPole-v1: ok
+        rule 2: never fires: rule 1 comes first and holds wherever rule 2 does (warning)
+        valid: 0 errors, 1 warning
+        0
+    """
     from .tasks import get_task
     from .verify import verify
 
@@ -50,6 +78,17 @@ def run_verify(args: argparse.Namespace) -> int:
 
 @command("simplify")
 def run_simplify(args: argparse.Namespace) -> int:
+    """``basil simplify FILE``: the simplified canonical text (optionally pruned).
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "p.basil"
+        >>> _ = path.write_text("if s[3] > 0 then 1 elif s[3] > 1 then 0 else 0")
+        >>> main(["simplify", str(path), "--env", "CartPole-v1", "--names"])
+        if pole_angular_velocity > 0.0 then push_right
+        else push_left
+        0
+    """
     from .language import unparse
     from .verify import simplify
 
@@ -69,6 +108,20 @@ def run_simplify(args: argparse.Namespace) -> int:
 
 @command("eval")
 def run_eval(args: argparse.Namespace) -> int:
+    """``basil eval FILE --env ENV``: mean, std, min, max and solved over held-out episodes.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "p.basil"
+        >>> _ = path.write_text("if s[3] > 0 then 1 elif s[3] > 1 then 0 else 0")
+        >>> main(["eval", str(path), "--env", "CartPole-v1", "--episodes", "10"])
+        env       CartPole-v1
+        episodes  10 (reset seeds 1000000 to 1000009)
+        mean      201.500 ± 39.873 (std)
+        min, max  144.0, 263.0
+        solved    no (reward threshold 475.0)
+        0
+    """
     import numpy as np
 
     from .engine import evaluate
@@ -117,6 +170,18 @@ def run_eval(args: argparse.Namespace) -> int:
 
 @command("export")
 def run_export(args: argparse.Namespace) -> int:
+    """``basil export FILE --format python|json|markdown``.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "p.basil"
+        >>> _ = path.write_text("if s[3] > 0 then 1 elif s[3] > 1 then 0 else 0")
+        >>> main(["export", str(path), "--format", "markdown", "--env", "CartPole-v1"])
+        1. If `pole_angular_velocity > 0.0`, then **push_right**.
+        2. If `pole_angular_velocity > 1.0`, then **push_left**.
+        3. Otherwise, **push_left**.
+        0
+    """
     from . import export
 
     policy = load_policy(args.file, args.env)
@@ -129,7 +194,16 @@ def run_export(args: argparse.Namespace) -> int:
 
 
 class Progress:
-    """A one-line progress bar on a terminal, plain log lines otherwise, or nothing."""
+    """A one-line progress bar on a terminal, plain log lines otherwise, or nothing.
+
+    Example:
+        >>> import io
+        >>> stream = io.StringIO()
+        >>> progress = Progress(10, "log", stream=stream)
+        >>> progress(1, {"return": 40.0, "val": 41.5}, archive=[1, 2])
+        >>> stream.getvalue()  # doctest: +ELLIPSIS
+        'gen 1/10  best return 40.00  val 41.50  archive 2  elapsed ...s  eta ≤...s\\n'
+    """
 
     def __init__(self, total: int, mode: str, stream=sys.stderr):
         self.total, self.mode, self.stream = total, mode, stream
@@ -193,6 +267,20 @@ _EVOLVE_KEYS = (
 
 @command("evolve")
 def run_evolve(args: argparse.Namespace) -> int:
+    """``basil evolve ENV [...]`` or ``basil evolve --resume DIR``: one run, then a summary.
+
+    Example:
+        >>> import tempfile
+        >>> out = Path(tempfile.mkdtemp()) / "run"
+        >>> main(["evolve", "CartPole-v1", "--population", "10", "--generations", "2",
+        ...       "--validation-episodes", "10", "--test-episodes", "10", "--out", str(out),
+        ...       "--quiet"])  # doctest: +ELLIPSIS
+        best policy (...):
+        ...
+        search        2 generations in ... s
+        written to    .../run/
+        0
+    """
     from .config import RunConfig, load_toml
     from .parallel import WorkerError
     from .runner import default_out_dir, evolve, summary_lines
@@ -258,6 +346,20 @@ def _make_map(workers: int | None, dask: str | None):
 
 @command("show")
 def run_show(args: argparse.Namespace) -> int:
+    """``basil show DIR [--top N]``: a run's archive as a table, best first.
+
+    Example:
+        >>> import tempfile
+        >>> out = Path(tempfile.mkdtemp()) / "run"
+        >>> _ = main(["evolve", "CartPole-v1", "--population", "10", "--generations", "1",
+        ...           "--validation-episodes", "10", "--test-episodes", "10", "--out", str(out),
+        ...           "--quiet"])  # doctest: +ELLIPSIS
+        best policy ...
+        >>> main(["show", str(out), "--top", "1"])  # doctest: +ELLIPSIS
+        cell       rules preds    fitness       test  policy
+        ... if ... else ...
+        0
+    """
     path = Path(args.dir) / "archive.json"
     if not path.exists():
         raise UsageError(
@@ -293,6 +395,19 @@ def _check_steps(steps: int | None) -> None:
 
 @command("explain")
 def run_explain(args: argparse.Namespace) -> int:
+    """``basil explain FILE --env ENV``: one episode, step by step.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "p.basil"
+        >>> _ = path.write_text("if s[3] > 0 then 1 elif s[3] > 1 then 0 else 0")
+        >>> main(["explain", str(path), "--env", "CartPole-v1", "--steps", "2"])
+        ... # doctest: +ELLIPSIS
+        step 0: cart_position=+0.0137 ... else -> push_left  reward 1.0
+        step 1: ... rule 1: pole_angular_velocity > 0.0 -> push_right  reward 2.0
+        stopped after 2 steps (the cap); return 2.0
+        0
+    """
     from .explain import trace
     from .tasks import get_task
 
@@ -309,6 +424,18 @@ def run_explain(args: argparse.Namespace) -> int:
 
 @command("render")
 def run_render(args: argparse.Namespace) -> int:
+    """``basil render FILE --env ENV --out X.gif``: an animated GIF of one episode.
+
+    Example:
+        >>> import tempfile
+        >>> path = Path(tempfile.mkdtemp()) / "p.basil"
+        >>> _ = path.write_text("if s[3] > 0 then 1 elif s[3] > 1 then 0 else 0")
+        >>> gif = path.with_suffix(".gif")
+        >>> main(["render", str(path), "--env", "CartPole-v1", "--steps", "2", "--out", str(gif)])
+        ... # doctest: +ELLIPSIS
+        wrote .../p.gif: 3 frames, 2 steps, return 2
+        0
+    """
     from .render import render_gif
     from .tasks import get_task
 
@@ -329,7 +456,13 @@ def run_render(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``basil`` command."""
+    """The argument parser of the ``basil`` command.
+
+    Example:
+        >>> args = build_parser().parse_args(["eval", "p.basil", "--env", "CartPole-v1"])
+        >>> args.command, args.episodes, args.seed
+        ('eval', 1000, 1000000)
+    """
     parser = argparse.ArgumentParser(
         prog="basil", description="Evolve, check and run compact rule-list policies (BASIL)."
     )
@@ -440,7 +573,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``basil`` console script."""
+    """Entry point of the ``basil`` console script; returns the exit status.
+
+    Every user error is one message on stderr and status 2.
+
+    Example:
+        >>> main(["verify", "no-such-file.basil"])
+        2
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
