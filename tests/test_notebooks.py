@@ -3,6 +3,8 @@
 Each notebook has a cell tagged ``parameters`` that sets ``BUDGET``; the test adds a cell
 right after it with a smaller budget, then executes the notebook with nbclient in a
 kernel that runs this interpreter (so the notebooks see the installed basil-gp).
+``python tests/test_notebooks.py`` re-executes the notebooks with their own budget and
+saves them with their outputs (the committed copies).
 """
 
 from __future__ import annotations
@@ -58,7 +60,12 @@ def execute(path: Path, workdir: Path, budget: int | None = None):
         nb.cells.insert(index + 1, injected)
     km = _kernel_manager(workdir / "kernels")
     client = nbclient.NotebookClient(
-        nb, km=km, timeout=300, record_timing=False, resources={"metadata": {"path": str(workdir)}}
+        nb,
+        km=km,
+        timeout=300,
+        record_timing=False,
+        coalesce_streams=True,
+        resources={"metadata": {"path": str(workdir)}},
     )
     try:
         client.execute()
@@ -113,3 +120,13 @@ def test_notebook_runs(name, tmp_path):
         assert int(re.search(r"^(\d+) generations", printed, re.M).group(1)) <= BUDGETS[name]
     elif name == "04_archive_exploration.ipynb":
         assert "| rules | predicates |" in printed and "def act(obs) -> int:" in printed
+
+
+if __name__ == "__main__":  # python tests/test_notebooks.py [NAME ...]: refresh the outputs
+    import tempfile
+
+    for name in sys.argv[1:] or sorted(BUDGETS):
+        with tempfile.TemporaryDirectory() as tmp:
+            executed = execute(NOTEBOOKS / name, Path(tmp))  # the default budget
+        nbformat.write(executed, NOTEBOOKS / name)
+        print(f"executed and saved {NOTEBOOKS / name}")
