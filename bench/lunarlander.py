@@ -13,14 +13,15 @@ under 30 minutes of search.
     python bench/lunarlander.py --no-seed            # random initial population only
     python bench/lunarlander.py --gif docs/img/lunarlander.gif
 
-Every setting below is also a ``basil evolve`` flag, e.g. the default run is
-``basil evolve LunarLander-v3 --workers 2 --init bench/lunarlander_seed.basil
---population 60 --elites 12 --generations 100``.
+The settings are those of ``bench/lunarlander.toml`` (flags here override them); from
+the repository root the same search is
+``basil evolve LunarLander-v3 --config bench/lunarlander.toml --workers 2``.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import resource
 import sys
@@ -31,12 +32,13 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
 import machine  # noqa: E402
 
 TASK = "LunarLander-v3"
-SEED_POLICY = HERE / "lunarlander_seed.basil"
+SETTINGS = HERE / "lunarlander.toml"
 TARGET_MEAN, TARGET_RULES, TARGET_SECONDS = 200.0, 12, 30 * 60
 
 
@@ -44,10 +46,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--workers", type=int, default=2, help="local worker processes (2)")
     p.add_argument("--dask", action="store_true", help="a local Dask cluster of --workers")
-    p.add_argument("--seed", type=int, default=0, help="the run's seed (0)")
-    p.add_argument("--population", type=int, default=60)
-    p.add_argument("--elites", type=int, default=12)
-    p.add_argument("--generations", type=int, default=100)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--population", type=int)
+    p.add_argument("--elites", type=int)
+    p.add_argument("--generations", type=int)
     p.add_argument("--episodes", type=int, help="search episodes a generation (task default)")
     p.add_argument("--max-rules", dest="max_rules", type=int, help="(task default)")
     p.add_argument("--max-predicates", dest="max_predicates", type=int, help="(task default)")
@@ -55,8 +57,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--validation-episodes", dest="validation_episodes", type=int)
     p.add_argument("--patience", type=int)
     p.add_argument("--target", type=float, help="stop when the validation mean reaches it")
-    p.add_argument("--test-episodes", dest="test_episodes", type=int, default=1000)
-    p.add_argument("--init", type=Path, default=SEED_POLICY, help="seed policy file")
+    p.add_argument("--test-episodes", dest="test_episodes", type=int)
+    p.add_argument("--init", help="seed policy file (bench/lunarlander_seed.basil)")
     p.add_argument("--no-seed", dest="no_seed", action="store_true", help="random start")
     p.add_argument("--out", type=Path, help="run directory (a temporary one)")
     p.add_argument("--gif", type=Path, help="also render one landing of the best policy")
@@ -94,9 +96,11 @@ def make_work_map(args):
         from basil_gp.parallel import DaskMap
 
         cluster = LocalCluster(
-            n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=args.workers, threads_per_worker=1, processes=True,
+            dashboard_address=None, silence_logs=logging.ERROR,
         )
         client = Client(cluster)
+        client.wait_for_workers(args.workers)  # chunk sizes follow the workers at start
         return DaskMap(client), lambda: (client.close(), cluster.close())
     from basil_gp.parallel import ProcessPoolMap
 
@@ -118,34 +122,29 @@ def progress_line(gen, record, archive, started, cpu: dict) -> None:
 def main(argv=None) -> int:
     args = parse_args(argv)
     from basil_gp import evaluate, parse, unparse
-    from basil_gp.config import RunConfig
+    from basil_gp.config import RunConfig, load_toml
     from basil_gp.evaluation import test_seeds
     from basil_gp.runner import evolve
     from basil_gp.tasks import get_task
     from basil_gp.toolbox import task_defaults
 
     spec = get_task(TASK)  # fails here, with the extra to install, without Box2D
-    config = RunConfig(
-        env=TASK,
-        seed=args.seed,
-        population=args.population,
-        elites=args.elites,
-        generations=args.generations,
-        episodes=args.episodes,
-        max_rules=args.max_rules,
-        max_predicates=args.max_predicates,
-        lam=args.lam,
-        validation_episodes=args.validation_episodes,
-        patience=args.patience,
-        target=args.target,
-        test_episodes=args.test_episodes,
-        init=[] if args.no_seed else [str(args.init)],
-        workers=args.workers,
-    )
+    settings = load_toml(SETTINGS)
+    settings["init"] = [str(ROOT / path) for path in settings.get("init", [])]
+    flags = ("seed", "population", "elites", "generations", "episodes", "max_rules",
+             "max_predicates", "lam", "validation_episodes", "patience", "target",
+             "test_episodes")
+    settings.update({k: getattr(args, k) for k in flags if getattr(args, k) is not None})
+    if args.init is not None:
+        settings["init"] = [args.init]
+    if args.no_seed:
+        settings["init"] = []
+    config = RunConfig(env=TASK, **{**settings, "workers": args.workers})
+    config.check()
     defaults = task_defaults(spec)
-    settings = {k: v for k, v in config.toolbox_settings().items() if v is not None}
+    chosen = {k: v for k, v in config.toolbox_settings().items() if v is not None}
     shown = {**{k: defaults[k] for k in ("max_rules", "max_predicates", "lam", "episodes",
-                                         "validation_episodes")}, **settings}
+                                         "validation_episodes")}, **chosen}
     print(f"command: {machine.command()}")
     print(f"machine: {machine.describe()}")
     print(f"load at start: {load()}")
@@ -155,8 +154,10 @@ def main(argv=None) -> int:
           f"generations <= {config.generations}, "
           + ", ".join(f"{k} {v}" for k, v in sorted(shown.items()) if k != "descriptor")
           + f", descriptor {config.descriptor}, seed {config.seed}; evaluation on {where}")
+    seeds_text = ", ".join(str(Path(p).relative_to(ROOT)) if Path(p).is_relative_to(ROOT)
+                           else p for p in config.init)
     print("initial population: "
-          + ("random" if args.no_seed else f"{args.init} + mutants + random policies"))
+          + (f"{seeds_text} + mutants + random policies" if config.init else "random"))
 
     work_map, close = make_work_map(args)
     tmp = tempfile.TemporaryDirectory() if args.out is None else None
@@ -168,12 +169,8 @@ def main(argv=None) -> int:
             config, out, map=work_map,
             progress=lambda g, r, a: progress_line(g, r, a, started, cpu),
         )
-        seed_returns = None
-        if not args.no_seed:
-            seed_policy = parse(args.init.read_text(encoding="utf-8"), task=spec)
-            seed_returns = evaluate(
-                [seed_policy], spec, seeds=test_seeds(config.test_episodes)
-            )[0]
+        hand = [parse(Path(p).read_text(encoding="utf-8"), task=spec) for p in config.init]
+        hand_returns = evaluate(hand, spec, seeds=test_seeds(config.test_episodes))
     finally:
         close()
     total = time.perf_counter() - started
@@ -189,9 +186,9 @@ def main(argv=None) -> int:
     print(f"held-out test   {result.test_mean:.2f} ± {result.test_std:.2f} over {n_test} "
           f"episodes (reset seeds 1000000+); landed ≥ 200 in "
           f"{(result.test_returns >= 200).mean():.0%} of them")
-    if seed_returns is not None:
-        print(f"hand-written seed alone, same episodes: {seed_returns.mean():.2f} ± "
-              f"{seed_returns.std():.2f} ({len(parse(args.init.read_text(), task=spec))} rules)")
+    for policy, returns in zip(hand, hand_returns):
+        print(f"hand-written seed alone, same episodes: {returns.mean():.2f} ± "
+              f"{returns.std():.2f} ({policy.n_rules} rules, {policy.complexity} predicates)")
     n_val = config.validation_episodes or defaults["validation_episodes"]
     print(f"validation      {best.validation:.2f} ({n_val} episodes, seeds 500000+)")
     print(f"search          {result.generations} generations in {result.wall_time:.0f} s "
