@@ -36,10 +36,16 @@ TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 def run_seed(task: str, seed: int, **settings) -> dict:
     """``basil evolve TASK --seed SEED`` (plus any RunConfig ``settings``), as plain data:
     the best policy's held-out test mean and std, rules, predicates, text, generations,
-    search wall time and the CPU time of the whole run (search and test)."""
-    cpu = time.process_time()
+    search wall time and search CPU time (to the end of the last generation)."""
+    start = time.process_time()
+    last = [start]
+
+    def progress(gen, record, archive):
+        last[0] = time.process_time()
+
     with tempfile.TemporaryDirectory() as tmp:
-        result = evolve(RunConfig(env=task, seed=seed, **settings), Path(tmp) / "run")
+        config = RunConfig(env=task, seed=seed, **settings)
+        result = evolve(config, Path(tmp) / "run", progress=progress)
     return {
         "seed": seed,
         "test_mean": result.test_mean,
@@ -49,7 +55,7 @@ def run_seed(task: str, seed: int, **settings) -> dict:
         "predicates": result.best.complexity,
         "generations": result.generations,
         "wall_time": result.wall_time,
-        "cpu_time": time.process_time() - cpu,
+        "cpu_time": last[0] - start,
         "policy": unparse(result.best, task, names=True),
     }
 

@@ -230,6 +230,7 @@ def plot(task: str, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     data = report.load(f"frontier-{task}")
     ablation = report.load(f"ablation-{task}")
@@ -250,20 +251,28 @@ def plot(task: str, path: Path) -> None:
         front = _pareto([(e["predicates"], e["test_mean"]) for e in elites])
         ax.step(*zip(*front), where="post", color="0.55", linewidth=1, zorder=1)
 
-    for kind, colour, marker in (("rules", "tab:blue", "o"), ("lambda", "tab:orange", "s")):
+    series = (("rules", "tab:blue", "o", -0.06), ("lambda", "tab:orange", "s", 0.06))
+    for kind, colour, marker, shift in series:
         points = [p for p in data["grid"] if p["kind"] == kind]
-        xs = [statistics.median(r["predicates"] for r in p["runs"]) for p in points]
+        xs = [statistics.median(r["predicates"] for r in p["runs"]) + shift for p in points]
         ys = [statistics.median(r["test_mean"] for r in p["runs"]) for p in points]
         lo = [y - min(r["test_mean"] for r in p["runs"]) for p, y in zip(points, ys)]
         hi = [max(r["test_mean"] for r in p["runs"]) - y for p, y in zip(points, ys)]
-        label = "exactly k rules" if kind == "rules" else "λ (default rule bound)"
+        label = "exactly k rules (default λ)" if kind == "rules" else "λ (default rule bound)"
         ax.errorbar(
             xs, ys, yerr=[lo, hi], fmt=marker, color=colour, capsize=3, label=label, zorder=3
         )
+        labels: dict[tuple, list[str]] = {}  # one label for points that (nearly) coincide
+        quantum = max(1.0, (max(ys) - min(ys)) / 40)
         for p, x, y in zip(points, xs, ys):
-            text = f"k={p['value']}" if kind == "rules" else f"λ={p['value']:g}"
-            ax.annotate(text, (x, y), textcoords="offset points", xytext=(5, -11 if
-                        kind == "lambda" else 5), fontsize=8, color=colour)
+            key = (round(x, 2), round(y / quantum))
+            labels.setdefault(key, [x, y]).append(f"{p['value']:g}")
+        for x, y, *values in labels.values():
+            name = "k" if kind == "rules" else "λ"
+            text = f"{name}={values[0]}" if len(values) == 1 else f"{name}∈{{{', '.join(values)}}}"
+            offset = (-6, 6) if kind == "rules" else (6, -12)
+            ax.annotate(text, (x, y), textcoords="offset points", xytext=offset, fontsize=8,
+                        color=colour, ha="right" if kind == "rules" else "left")
 
     if paper is not None:
         claim = float(report.PAPER_CLAIMS[task]["basil"][0].replace("−", "-"))
@@ -275,6 +284,7 @@ def plot(task: str, path: Path) -> None:
     if spec.reward_threshold is not None:
         ax.axhline(spec.reward_threshold, color="tab:green", linestyle=":", linewidth=1,
                    label=f"reward threshold ({spec.reward_threshold:g})")
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.set_xlabel("predicates of the reported policy (median over seeds)")
     ax.set_ylabel("held-out return, 1,000 episodes (median, min–max)")
     ax.set_title(f"{task}: performance against complexity")

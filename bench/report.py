@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import statistics
 import subprocess
@@ -73,6 +74,7 @@ def provenance() -> dict:
         "date": time.strftime("%Y-%m-%d %H:%M"),
         "commit": _git("rev-parse", "--short", "HEAD"),
         "python": platform.python_version(),
+        "load_average": [round(x, 2) for x in os.getloadavg()],  # 1, 5, 15 min at the end
     }
 
 
@@ -176,10 +178,11 @@ def paper_table(tasks=TASKS) -> str:
             runs = basil["runs"]
             mid = median_run(runs)
             wall = statistics.median(r["wall_time"] for r in runs)
+            cpu = statistics.median(r["cpu_time"] for r in runs)
             lines.append(
                 f"| {task} | **BASIL**, basil-gp defaults (median of {len(runs)} seeds) | "
                 f"{mean_std(mid['test_mean'], mid['test_std'])} | {mid['rules']} | "
-                f"{mid['predicates']} | — | {seconds(wall)} search | "
+                f"{mid['predicates']} | — | search {seconds(wall)} ({seconds(cpu)} CPU) | "
                 f"{claim['basil'][0]} in {claim['basil'][1]} s ({claim['basil'][2]}) |"
             )
         if paper is not None:
@@ -192,7 +195,8 @@ def paper_table(tasks=TASKS) -> str:
             lines.append(
                 f"| {task} | DQN, Stable-Baselines3 with RL-Zoo hyperparameters (seed "
                 f"{dqn['seed']}) | {mean_std(dqn['test_mean'], dqn['test_std'])} | — | — | "
-                f"{dqn['parameters']:,} | {seconds(dqn['train_wall_time'])} training | "
+                f"{dqn['parameters']:,} | training {seconds(dqn['train_wall_time'])} "
+                f"({seconds(dqn['train_cpu_time'])} CPU) | "
                 f"{claim['dqn'][0]} in {claim['dqn'][1]} s |"
             )
     return "\n".join(lines)
@@ -207,7 +211,8 @@ def _basil_details(tasks) -> list[str]:
         runs = basil["runs"]
         per_seed = "; ".join(
             f"seed {r['seed']}: {signed(r['test_mean'])} ({plural(r['rules'], 'rule')}, "
-            f"{r['predicates']} pred., {r['generations']} gen., {seconds(r['wall_time'])})"
+            f"{r['predicates']} pred., {r['generations']} gen., {seconds(r['wall_time'])}, "
+            f"{seconds(r['cpu_time'])} CPU)"
             for r in runs
         )
         mid = median_run(runs)
@@ -385,7 +390,7 @@ def render() -> str:
         "",
         "- **BASIL**: `basil evolve ENV --seed S` with basil-gp's defaults, S = 0..4; the row",
         "  is the seed with the median held-out mean (its std, rules, predicates); the time is",
-        "  the median search wall time on one core (the final test excluded).",
+        "  the median search time on one core (the final test excluded), wall and CPU.",
         "- **The paper's printed policy**: the policy the paper prints for the task, in",
         "  [`paper/`](paper/), evaluated by basil-gp (`basil eval paper/ENV.basil --env ENV",
         "  --episodes 1000 --seed 1000000`); its claim is the return the paper's table gives",
@@ -400,8 +405,14 @@ def render() -> str:
             "  the final model after the Zoo's number of timesteps, its greedy action",
             "  (`predict(obs, deterministic=True)`) on the same 1,000 episodes; parameters are",
             "  those of the Q-network (the target network is a copy of the same size); the",
-            "  time is the wall time of `model.learn` on one thread.",
+            "  time is that of `model.learn` on one thread, wall and CPU.",
         ]
+    lines += [
+        "- **Times**: the machine's two cores were shared with other jobs while these ran",
+        "  (the load average at the end of each job is in its JSON), so wall times are upper",
+        "  bounds; CPU times (in brackets) are what a quiet core would take, and the fairer",
+        "  comparison between rows.",
+    ]
     lines += ["", "### BASIL runs", "", *_basil_details(TASKS)]
     if dqn is not None:
         lines += ["### DQN runs", "", *_dqn_details(TASKS)]
