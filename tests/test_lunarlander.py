@@ -3,6 +3,7 @@ the process pool and the message when the box2d extra is missing. Kept to second
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import sys
 from pathlib import Path
@@ -15,12 +16,16 @@ from basil_gp import algorithms, tasks
 from basil_gp.cli import main
 from basil_gp.errors import TaskError
 
-pytest.importorskip("Box2D", reason='needs the box2d extra: pip install "basil-gp[box2d]"')
+needs_box2d = pytest.mark.skipif(
+    importlib.util.find_spec("Box2D") is None,
+    reason='needs the box2d extra: pip install "basil-gp[box2d]"',
+)
 
 TASK = "LunarLander-v3"
 SEED_FILE = Path(__file__).resolve().parents[1] / "bench" / "lunarlander_seed.basil"
 
 
+@needs_box2d
 def test_names_parse_and_print():
     text = (
         "if left_leg_contact > 0.5 and right_leg_contact > 0.5 then noop\n"
@@ -43,6 +48,7 @@ def test_names_parse_and_print():
         bg.parse("if angel > 0 then noop else noop", task=TASK)
 
 
+@needs_box2d
 def test_threshold_sets_suit_the_ranges():
     sets = bg.tasks.threshold_sets(TASK)
     assert len(sets) == 8
@@ -54,6 +60,7 @@ def test_threshold_sets_suit_the_ranges():
     assert tb.space.admits(policy)  # the hand-written seed fits the default search space
 
 
+@needs_box2d
 def test_generic_path_matches_a_gymnasium_step_loop():
     import gymnasium as gym
 
@@ -76,6 +83,7 @@ def test_generic_path_matches_a_gymnasium_step_loop():
     np.testing.assert_array_equal(got, expected)
 
 
+@needs_box2d
 def test_two_generations_evolve_and_keep_the_archive():
     tb = bg.make_toolbox(TASK, seed=1, episodes=2, validation_episodes=2, descriptor="behaviour")
     assert tb.config["max_rules"] == 12 and tb.config["max_predicates"] == 3
@@ -87,6 +95,7 @@ def test_two_generations_evolve_and_keep_the_archive():
     assert all(tb.space.admits(e) for e in archive)
 
 
+@needs_box2d
 def test_cli_evolve_with_workers(tmp_path):
     out = tmp_path / "run"
     code = main(["evolve", TASK, "--workers", "2", "--population", "6", "--generations", "2",
