@@ -5,6 +5,7 @@ Nothing here knows about text, files or Gymnasium.
 
 from __future__ import annotations
 
+import copy
 import math
 import operator
 from collections.abc import Iterable
@@ -14,6 +15,7 @@ from typing import Literal
 from deap import base
 
 Op = Literal["<", ">"]
+_ATOMIC = (int, float, str, type(None))  # values a copy may share
 OPS: tuple[str, str] = ("<", ">")
 
 
@@ -40,6 +42,16 @@ class Predicate:
         object.__setattr__(self, "threshold", float(self.threshold))
         if not math.isfinite(self.threshold):
             raise ValueError(f"threshold must be a finite number, got {self.threshold!r}")
+
+    # Immutable: a copy is the object itself, and it pickles as its three fields.
+    def __copy__(self) -> Predicate:
+        return self
+
+    def __deepcopy__(self, memo) -> Predicate:
+        return self
+
+    def __reduce__(self):
+        return (Predicate, (self.dim, self.op, self.threshold))
 
     def holds(self, state) -> bool:
         """Whether the predicate is true on ``state`` (a sequence of numbers).
@@ -71,6 +83,15 @@ class Rule:
         if isinstance(self.action, bool) or operator.index(self.action) < 0:
             raise ValueError(f"action must be a non-negative int, got {self.action!r}")
         object.__setattr__(self, "action", operator.index(self.action))
+
+    def __copy__(self) -> Rule:
+        return self
+
+    def __deepcopy__(self, memo) -> Rule:
+        return self
+
+    def __reduce__(self):
+        return (Rule, (self.predicates, self.action))
 
     def fires(self, state) -> bool:
         """Whether every predicate holds on ``state``."""
@@ -120,6 +141,18 @@ class Policy(list):
         self.mean_return: float | None = None
         self.n_episodes = 0
         self.behaviour = None
+
+    def __deepcopy__(self, memo) -> Policy:
+        # Rules are immutable and shared; only the fitness and the other attributes are
+        # copied (DEAP's ``toolbox.clone`` is ``copy.deepcopy``, called for every child).
+        new = Policy.__new__(Policy)
+        list.__init__(new, self)
+        for name, value in self.__dict__.items():
+            shared = isinstance(value, _ATOMIC) or (
+                type(value) is tuple and all(isinstance(v, _ATOMIC) for v in value)
+            )
+            new.__dict__[name] = value if shared else copy.deepcopy(value, memo)
+        return new
 
     def act(self, state) -> int:
         """The action the policy picks on ``state`` (the interpreted, reference path)."""
