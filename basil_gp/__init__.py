@@ -2,10 +2,11 @@
 
 __version__ = "0.1.0"
 
-from . import algorithms
+from . import algorithms, export, plots
 from .archive import AddStatus, ArchiveStats, MapElites
 from .engine import Evaluation, evaluate
 from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
+from .evaluation import test_seeds, validation_seeds
 from .explain import prune_unused, rule_usage, trace
 from .language import format_number, parse, unparse
 from .parallel import WorkerError
@@ -30,6 +31,10 @@ __all__ = [
     "ArchiveStats",
     "MapElites",
     "algorithms",
+    "export",
+    "plots",
+    "test_seeds",
+    "validation_seeds",
     "make_toolbox",
     "BasilError",
     "ConfigError",

@@ -23,6 +23,7 @@ from collections.abc import Callable
 from deap import tools
 
 from .archive import MapElites
+from .errors import ConfigError
 
 LOG_FIELDS = ("gen", "nevals", "archive", "best", "mean", "return", "rules", "predicates", "val")
 
@@ -100,6 +101,12 @@ def basil(
         True
     """
     target = toolbox.target if target is None else target
+    clash = sorted(set(stats.fields) & set(LOG_FIELDS)) if stats else []
+    if clash:
+        raise ConfigError(
+            f"statistics field(s) {', '.join(clash)} clash with the logbook's own columns "
+            f"({', '.join(LOG_FIELDS)}); register them under other names, e.g. 'avg'"
+        )
     if logbook is None:
         logbook = tools.Logbook()
         logbook.header = LOG_FIELDS + (tuple(stats.fields) if stats else ())

@@ -257,6 +257,8 @@ _EVOLVE_KEYS = (
     "target",
     "patience",
     "validation_episodes",
+    "confirm",
+    "confirm_episodes",
     "test_episodes",
     "test_elites",
     "checkpoint_every",
@@ -496,6 +498,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target", type=float, help="stop when the validation mean reaches it")
     p.add_argument("--patience", type=int, help="stop after this many generations without progress")
     p.add_argument("--validation-episodes", dest="validation_episodes", type=int)
+    p.add_argument(
+        "--confirm",
+        type=int,
+        metavar="K",
+        help="the K fittest newcomers of each generation get more episodes (Acrobot 50)",
+    )
+    p.add_argument(
+        "--confirm-episodes",
+        dest="confirm_episodes",
+        type=int,
+        metavar="E",
+        help="episodes of that confirmation (20)",
+    )
     p.add_argument(
         "--test-episodes",
         dest="test_episodes",

@@ -40,6 +40,8 @@ class RunConfig:
     target: float | None = None
     patience: int | None = None
     validation_episodes: int | None = None
+    confirm: int | None = None
+    confirm_episodes: int | None = None
     test_episodes: int = 1000
     test_elites: int | None = None
     checkpoint_every: int = 10
@@ -61,6 +63,8 @@ class RunConfig:
             "descriptor": self.descriptor,
             "target": self.target,
             "validation_episodes": self.validation_episodes,
+            "confirm": self.confirm,
+            "confirm_episodes": self.confirm_episodes,
         }
 
     def to_dict(self) -> dict:
@@ -78,6 +82,7 @@ class RunConfig:
             "elites",
             "patience",
             "validation_episodes",
+            "confirm_episodes",
             "test_elites",
         ]
         for key in positive + optional_positive:
@@ -86,6 +91,10 @@ class RunConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{key} must be a whole number >= 1, got {value!r}")
+        if self.confirm is not None and (
+            isinstance(self.confirm, bool) or not isinstance(self.confirm, int) or self.confirm < 0
+        ):
+            raise ConfigError(f"confirm must be a whole number >= 0, got {self.confirm!r}")
         for key in ("cxpb", "mutpb"):
             value = getattr(self, key)
             if (

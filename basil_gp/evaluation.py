@@ -33,6 +33,19 @@ def search_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
     return rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
 
 
+def confirm_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
+    """Reset seeds of generation ``generation``'s confirmation episodes (below 500,000),
+    drawn apart from its search episodes.
+
+    Example:
+        >>> c = confirm_seeds(0, 1, 20)
+        >>> len(c), bool((c < 500_000).all()), bool((c == confirm_seeds(0, 1, 20)).all())
+        (20, True, True)
+    """
+    rng = np.random.default_rng([int(seed), int(generation), 0xC0F1])
+    return rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
+
+
 def validation_seeds(episodes: int) -> np.ndarray:
     """Seeds of the validation episodes: 500,000 + i.
 

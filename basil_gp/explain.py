@@ -347,7 +347,7 @@ class RuleUsage:
             rules = ", ".join(str(n) for n in self.never_fired)
             lines.append(
                 f"never fired: rule{'s' if len(self.never_fired) > 1 else ''} {rules} "
-                "(basil simplify --prune-unused drops them)"
+                "(prune_unused or basil simplify --prune-unused drops them)"
             )
         else:
             lines.append("every rule fired")

@@ -1,4 +1,12 @@
-"""Policies as shippable text: dependency-free Python, a JSON document, Markdown."""
+"""Policies as shippable text: dependency-free Python, a JSON document, Markdown.
+
+Example:
+    >>> from basil_gp import export, parse
+    >>> p = parse("if pole_angle > 0 then push_right else push_left", task="CartPole-v1")
+    >>> print(export.to_markdown(p, "CartPole-v1"))
+    1. If `pole_angle > 0.0`, then **push_right**.
+    2. Otherwise, **push_left**.
+"""
 
 from __future__ import annotations
 

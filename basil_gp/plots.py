@@ -1,4 +1,17 @@
-"""Pictures of a run: the archive heatmap and the progress curve (matplotlib, Agg)."""
+"""Pictures of a run: the archive heatmap and the progress curve.
+
+Each function returns a matplotlib ``Figure`` (shown inline by Jupyter) and writes it
+to ``path`` when one is given. No pyplot and no backend change: the figures work the
+same in scripts, servers and notebooks.
+
+Example:
+    >>> from basil_gp import algorithms, make_toolbox, plots
+    >>> tb = make_toolbox("CartPole-v1", seed=0)
+    >>> archive, logbook = algorithms.basil(tb.population(n=10), tb, tb.archive(), ngen=2,
+    ...                                     cxpb=0.5, mutpb=0.5, n_elites=3, verbose=False)
+    >>> type(plots.archive_heatmap(archive)).__name__, type(plots.progress(logbook)).__name__
+    ('Figure', 'Figure')
+"""
 
 from __future__ import annotations
 
@@ -9,16 +22,20 @@ import numpy as np
 from .archive import MapElites
 
 
-def _pyplot():
-    import matplotlib
+def _figure(size: tuple[float, float]):
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(figsize=size, dpi=110)
 
 
-def archive_heatmap(archive: MapElites, path: str | Path, title: str = "archive") -> None:
+def _finish(fig, path: str | Path | None):
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path)
+    return fig
+
+
+def archive_heatmap(archive: MapElites, path: str | Path | None = None, title: str = "archive"):
     """Cells by descriptor, coloured by fitness (the first two axes of the grid).
 
     Example:
@@ -30,11 +47,10 @@ def archive_heatmap(archive: MapElites, path: str | Path, title: str = "archive"
         >>> archive = tb.archive()
         >>> _ = archive.update(population)
         >>> path = pathlib.Path(tempfile.mkdtemp()) / "archive.png"
-        >>> archive_heatmap(archive, path, title="CartPole-v1")
-        >>> path.read_bytes()[:4]
-        b'\\x89PNG'
+        >>> fig = archive_heatmap(archive, path, title="CartPole-v1")
+        >>> fig.axes[0].get_title(), path.read_bytes()[:4]
+        ('CartPole-v1: 7 elites', b'\\x89PNG')
     """
-    plt = _pyplot()
     bins = archive.bins + (1,) * max(0, 2 - len(archive.bins))
     grid = np.full(bins[:2], np.nan)
     for cell, elite in archive.items():
@@ -43,7 +59,8 @@ def archive_heatmap(archive: MapElites, path: str | Path, title: str = "archive"
         grid[index] = value if np.isnan(grid[index]) else max(grid[index], value)
     ranges = archive.ranges + ((0.0, 1.0),) * max(0, 2 - len(archive.ranges))
     labels = archive.labels + ("",) * max(0, 2 - len(archive.labels))
-    fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
+    fig = _figure((6, 4.2))
+    ax = fig.subplots()
     (x0, x1), (y0, y1) = ranges[0], ranges[1]
     image = ax.imshow(
         grid.T, origin="lower", aspect="auto", extent=(x0, x1, y0, y1), cmap="viridis"
@@ -52,12 +69,10 @@ def archive_heatmap(archive: MapElites, path: str | Path, title: str = "archive"
     ax.set_xlabel(labels[0])
     ax.set_ylabel(labels[1])
     ax.set_title(f"{title}: {len(archive)} elites")
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def progress(logbook, path: str | Path, title: str = "progress") -> None:
+def progress(logbook, path: str | Path | None = None, title: str = "progress"):
     """Best fitness, best return and validation mean per generation.
 
     Example:
@@ -67,13 +82,13 @@ def progress(logbook, path: str | Path, title: str = "progress") -> None:
         >>> _, logbook = algorithms.basil(tb.population(n=10), tb, tb.archive(), ngen=2,
         ...                               cxpb=0.5, mutpb=0.5, n_elites=3, verbose=False)
         >>> path = pathlib.Path(tempfile.mkdtemp()) / "progress.png"
-        >>> progress(logbook, path)
-        >>> path.stat().st_size > 0
-        True
+        >>> fig = progress(logbook, path)
+        >>> len(fig.axes[0].lines), path.stat().st_size > 0
+        (4, True)
     """
-    plt = _pyplot()
     gens = [r["gen"] for r in logbook]
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=110)
+    fig = _figure((6, 4))
+    ax = fig.subplots()
     ax.plot(gens, [r["best"] for r in logbook], label="best fitness")
     ax.plot(gens, [r["return"] for r in logbook], label="best mean return (search)")
     ax.plot(gens, [r["val"] for r in logbook], label="validation mean", linestyle="--")
@@ -83,6 +98,4 @@ def progress(logbook, path: str | Path, title: str = "progress") -> None:
     ax.set_ylabel("return")
     ax.set_title(title)
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return _finish(fig, path)

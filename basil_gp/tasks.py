@@ -39,11 +39,11 @@ _KNOWN: dict[str, dict] = {
             "angular_velocity_theta2",
         ),
         action_names=("negative_torque", "no_torque", "positive_torque"),
-        ranges=(
-            (-1.0, 1.0, 0.1),
-            (-1.0, 1.0, 0.1),
-            (-1.0, 1.0, 0.1),
-            (-1.0, 1.0, 0.1),
+        ranges=(  # cos/sin without the bounds +-1, where a predicate never (or always) holds
+            (-0.9, 0.9, 0.1),
+            (-0.9, 0.9, 0.1),
+            (-0.9, 0.9, 0.1),
+            (-0.9, 0.9, 0.1),
             (-12.0, 12.0, 1.0),
             (-28.0, 28.0, 2.0),
         ),

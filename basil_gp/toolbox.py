@@ -12,7 +12,7 @@ from deap import base, tools
 from .archive import MapElites
 from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
 from .errors import ConfigError
-from .evaluation import Evaluator, search_seeds, validation_seeds
+from .evaluation import Evaluator, confirm_seeds, search_seeds, validation_seeds
 from .language import parse
 from .operators import DEFAULT_WEIGHTS, MUTATIONS, SearchSpace, crossover, mutate, random_policy
 from .policy import Policy
@@ -38,6 +38,8 @@ BASE_DEFAULTS = dict(
     lam=1.0,
     episodes=5,
     validation_episodes=1000,
+    confirm=0,
+    confirm_episodes=20,
     descriptor="structure",
     bins=None,
     n_thresholds=21,
@@ -98,6 +100,9 @@ def make_toolbox(
         map: a ``map``-like callable for evaluation chunks (default: the builtin).
         **config: any key of :data:`BASE_DEFAULTS` (``n_rules``, ``max_rules``, ``lam``,
             ``episodes``, ``descriptor`` ("structure", "behaviour" or a callable), ...).
+            ``confirm=k, confirm_episodes=e``: every generation, the ``k`` fittest
+            newcomers are evaluated on ``e`` more episodes before they meet the archive
+            (for noisy tasks; 0 turns it off).
 
     Example:
         >>> tb = make_toolbox("CartPole-v1", seed=0)
@@ -191,6 +196,8 @@ def _check_config(cfg: dict) -> None:
     for key in ("n_rules", "init_rules", "max_batch"):
         positive_int(key)
     positive_int("chunk_size", 0)
+    positive_int("confirm", 0)
+    positive_int("confirm_episodes")
     if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
         raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
     weights = cfg["mutation_weights"] or {}
@@ -248,8 +255,18 @@ def _evaluate_one(individual: Policy, *, evaluator: Evaluator, seeds) -> tuple[f
 
 
 def _evaluate_generation(population: Sequence[Policy], generation: int, *, toolbox) -> int:
-    seeds = search_seeds(toolbox.seed, generation, toolbox.config["episodes"])
-    return toolbox.evaluator(population, seeds, map=toolbox.map)
+    """Generation ``generation``'s episodes for all; then ``confirm_episodes`` more for the
+    ``confirm`` fittest newcomers, so a policy lucky on a few episodes does not take an
+    archive cell."""
+    cfg = toolbox.config
+    newcomers = [p for p in population if not p.fitness.valid]
+    seeds = search_seeds(toolbox.seed, generation, cfg["episodes"])
+    n = toolbox.evaluator(population, seeds, map=toolbox.map)
+    if not cfg["confirm"] or not newcomers:
+        return n
+    ranked = sorted(newcomers, key=lambda p: p.fitness.values[0], reverse=True)
+    extra = confirm_seeds(toolbox.seed, generation, cfg["confirm_episodes"])
+    return n + toolbox.evaluator(ranked[: cfg["confirm"]], extra, map=toolbox.map)
 
 
 def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = None) -> np.ndarray:

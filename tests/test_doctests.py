@@ -18,9 +18,7 @@ MODULES = sorted(
 
 # Public names whose example is still to be written, with where it goes. The test below
 # fails as soon as one of them gains an example, so that this list only shrinks.
-PENDING = {
-    "Evaluation": "basil_gp/engine/evaluate.py",
-}
+PENDING: dict[str, str] = {}
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -12,7 +12,7 @@ from deap import tools
 
 import basil_gp as bg
 from basil_gp.errors import ConfigError
-from basil_gp.evaluation import search_seeds, test_seeds
+from basil_gp.evaluation import confirm_seeds, search_seeds, test_seeds
 
 
 def small_run(seed, ngen=6, **config):
@@ -44,6 +44,35 @@ def test_elites_accumulate_episodes_across_generations():
     ])
     assert p.n_episodes == 10
     assert p.mean_return == pytest.approx(both.mean())
+
+
+def test_confirm_gives_the_fittest_newcomers_more_episodes():
+    tb = bg.make_toolbox("CartPole-v1", seed=0, episodes=5, confirm=2, confirm_episodes=7)
+    elite = bg.parse("if s[3] > 0 then 1 else 0")
+    tb.evaluator([elite], search_seeds(0, 1, 5))  # an elite carried over: merged, not confirmed
+    newcomers = [bg.parse(t) for t in (
+        "if s[3] > 0 then 1 else 0", "if s[2] > 0 then 1 else 0", "if s[0] > 0 then 1 else 0",
+    )]
+    assert tb.evaluate_population([elite] + newcomers, 2) == 4 + 2
+    assert elite.n_episodes == 10
+    first = bg.evaluate(newcomers, "CartPole-v1", seeds=search_seeds(0, 2, 5)).mean(axis=1)
+    fittest = set(np.argsort(-first, kind="stable")[:2])
+    assert [p.n_episodes for p in newcomers] == [12 if i in fittest else 5 for i in range(3)]
+    confirmed = newcomers[min(fittest)]
+    seeds = np.concatenate([search_seeds(0, 2, 5), confirm_seeds(0, 2, 7)])
+    assert confirmed.mean_return == pytest.approx(
+        bg.evaluate([confirmed], "CartPole-v1", seeds=seeds).mean()
+    )
+    assert not set(confirm_seeds(0, 2, 7)) & set(search_seeds(0, 2, 5))
+
+
+def test_statistics_names_that_clash_with_the_logbook_are_refused():
+    tb = bg.make_toolbox("CartPole-v1", seed=0)
+    stats = tools.Statistics(key=lambda ind: ind.fitness.values[0])
+    stats.register("mean", np.mean)
+    with pytest.raises(ConfigError, match="mean.*clash"):
+        bg.algorithms.basil(tb.population(n=4), tb, tb.archive(), ngen=1, cxpb=0.5,
+                            mutpb=0.5, n_elites=2, stats=stats, verbose=False)
 
 
 def test_same_seed_same_archive_bit_for_bit():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import random
 
+import numpy as np
 import pytest
 
 import basil_gp as bg
@@ -122,3 +123,17 @@ def test_search_space_rejects_bad_settings():
         SearchSpace(thresholds=SETS, n_actions=2, n_rules=0)
     with pytest.raises(ValueError, match="threshold"):
         SearchSpace(thresholds=((),), n_actions=2)
+
+
+def test_a_clone_shares_its_immutable_rules_but_not_its_fitness():
+    import pickle
+
+    p = bg.parse("if s[0] > 0.3 and s[1] < 0.1 then 2 elif s[1] > 0 then 2 else 0")
+    p.fitness.values, p.mean_return, p.behaviour = (1.0,), 3.0, np.zeros(2)
+    q = copy.deepcopy(p)
+    assert q == p and q[0] is p[0] and q.fallback == p.fallback
+    q.fitness.values = (2.0,)
+    q.behaviour[0] = 5.0
+    assert p.fitness.values == (1.0,) and p.behaviour[0] == 0.0
+    r = pickle.loads(pickle.dumps(p))
+    assert r == p and r.fitness.values == (1.0,) and r.mean_return == 3.0

@@ -31,6 +31,15 @@ class Evaluation:
             each policy acted on in each episode (float64).
         rule_counts: ``[P, R + 1]`` steps each rule fired, summed over episodes; the last
             column counts the fallback, columns past a policy's rule count are 0.
+
+    Example:
+        >>> from basil_gp import evaluate, parse
+        >>> e = evaluate(parse("if s[2] > 0 then 1 else 0"), "CartPole-v1", seeds=[0, 1],
+        ...              details=True)
+        >>> e.returns, e.lengths, e.rule_counts
+        (array([[41., 51.]]), array([[41, 51]]), array([[47, 45]]))
+        >>> e.state_mean.shape
+        (1, 2, 4)
     """
 
     returns: np.ndarray
