@@ -196,6 +196,7 @@ def study(task: str) -> tuple[dict, dict]:
         "task": task,
         "budget": budget,
         "defaults": defaults,
+        "archive_bins": report.basil_defaults(task)["archive_bins"],
         "archive": archive_runs,
         "elitist": elitist_runs,
         **report.provenance(),
@@ -217,6 +218,7 @@ def study(task: str) -> tuple[dict, dict]:
                 _print(f"λ = {lam:g}", r)
         grid.append({"kind": "lambda", "value": lam, "max_rules": max_rules, "runs": runs})
     frontier = {"task": task, "budget": budget, "defaults": defaults, "seeds": seeds}
+    frontier["archive_bins"] = report.basil_defaults(task)["archive_bins"]
     return frontier | {"grid": grid} | report.provenance(), ablation
 
 
@@ -313,6 +315,13 @@ def main() -> None:
     print(f"machine: {report.machine_line()}")
     for task in args.tasks:
         cached = report.load(f"frontier-{task}") and report.load(f"ablation-{task}")
+        if cached and not report.same_study_defaults(cached, task):
+            print(
+                f"warning: bench/results/frontier-{task}.json was made with other defaults "
+                f"than basil_gp's current ones; rerun it with "
+                f"'python bench/frontier.py --rerun --tasks {task}'",
+                file=sys.stderr,
+            )
         if not args.plots_only and (args.rerun or not cached):
             cpu = time.process_time()
             print(f"{task}: {STUDY[task]}", flush=True)

@@ -38,6 +38,17 @@ PAPER_CLAIMS = {
     },
 }
 
+# What RL Baselines3 Zoo reports for its own single trained DQN agents (deterministic
+# policy, about 150,000 evaluation steps): context for the DQN rows.
+RL_ZOO_BENCHMARK_SOURCE = (
+    "DLR-RM/rl-baselines3-zoo, benchmark.md (commit 0088472b8cb622732bdbc4aa3d0d0abde86c67ed)"
+)
+RL_ZOO_BENCHMARK = {
+    "CartPole-v1": "500.00 ± 0.00",
+    "MountainCar-v0": "−100.85 ± 9.93",
+    "Acrobot-v1": "−76.64 ± 11.75",
+}
+
 
 # -- caches ---------------------------------------------------------------------------------
 
@@ -66,13 +77,23 @@ def _git(*args: str) -> str:
     return out.stdout.strip()
 
 
+def _code_state() -> tuple[str, bool]:
+    """HEAD and whether basil_gp/ differs from it, when this process loaded the code."""
+    dirty = bool(_git("status", "--porcelain", "--", "basil_gp", "grammar"))
+    return _git("rev-parse", "--short", "HEAD"), dirty
+
+
+CODE_AT_START = _code_state()  # the code this process runs, whatever is committed later
+
+
 def provenance() -> dict:
-    """Command, machine, date and commit, for a result's JSON."""
+    """Command, machine, date and the code's commit, for a result's JSON."""
+    commit, dirty = CODE_AT_START
     return {
         "command": command(),
         "machine": machine_line(),
         "date": time.strftime("%Y-%m-%d %H:%M"),
-        "commit": _git("rev-parse", "--short", "HEAD"),
+        "commit": commit + ("+" if dirty else ""),  # "+": uncommitted changes in basil_gp/
         "python": platform.python_version(),
         "load_average": [round(x, 2) for x in os.getloadavg()],  # 1, 5, 15 min at the end
     }
@@ -98,16 +119,18 @@ def basil_defaults(task: str) -> dict:
     from basil_gp.config import RunConfig
     from basil_gp.runner import _default_patience
     from basil_gp.tasks import get_task
-    from basil_gp.toolbox import task_defaults
+    from basil_gp.toolbox import make_toolbox, task_defaults
 
     run = RunConfig(env=task).to_dict()
     run.pop("seed")
+    archive = make_toolbox(task, seed=0).archive()
     return json.loads(
         json.dumps(
             {
                 "toolbox": task_defaults(task),
                 "run": run,
                 "patience": _default_patience(get_task(task)),
+                "archive_bins": list(archive.bins),
             },
             default=repr,
         )
@@ -121,8 +144,18 @@ def same_defaults(old: dict | None, new: dict) -> bool:
         "patience"
     ]:
         return False
+    if "archive_bins" in old and old["archive_bins"] != new["archive_bins"]:
+        return False
     shared = set(old.get("run", {})) & set(new["run"])
     return all(old["run"][k] == new["run"][k] for k in shared)
+
+
+def same_study_defaults(cached: dict, task: str) -> bool:
+    """Whether a frontier/ablation cache was made with the current toolbox defaults."""
+    now = basil_defaults(task)
+    if "archive_bins" in cached and cached["archive_bins"] != now["archive_bins"]:
+        return False
+    return cached.get("defaults") == now["toolbox"]
 
 
 def warn_if_stale(cached: dict) -> None:
@@ -239,32 +272,44 @@ def _dqn_details(tasks) -> list[str]:
             f"| {task} | {dqn['timesteps']:,} | {dqn['training_episodes']:,} | "
             f"{seconds(dqn['train_wall_time'])} | {seconds(dqn['train_cpu_time'])} | "
             f"{dqn['parameters']:,} | {mean_std(dqn['test_mean'], dqn['test_std'])} | "
-            f"`{settings}` |"
+            f"{RL_ZOO_BENCHMARK.get(task, '—')} | `{settings}` |"
         )
     if not rows:
         return []
     return [
         "| task | timesteps | training episodes | training wall time | training CPU time | "
-        "Q-network parameters | held-out return | RL-Zoo settings |",
-        "|---|---|---|---|---|---|---|---|",
+        "Q-network parameters | held-out return | RL Zoo's own agent | RL-Zoo settings |",
+        "|---|---|---|---|---|---|---|---|---|",
         *rows,
+        "",
+        "\"RL Zoo's own agent\": the mean ± std that RL Baselines3 Zoo publishes for its one",
+        f"trained DQN agent per task ({RL_ZOO_BENCHMARK_SOURCE}), on its own evaluation",
+        "episodes, for context: one training seed is one draw, and DQN's spread between",
+        "seeds is large.",
         "",
     ]
 
 
 def _provenance_lines(names: list[str]) -> list[str]:
-    seen: dict[tuple, list[str]] = {}
+    """One line per command and machine: dates, the code's commit (at the start of the
+    process; "+": with uncommitted changes in basil_gp/), the load average, its files."""
+    groups: dict[tuple, list[dict]] = {}
     for name in names:
         data = load(name)
-        if data is None:
-            continue
-        key = (data["command"], data["machine"], data["date"][:10], data.get("commit", ""))
-        seen.setdefault(key, []).append(name)
-    return [
-        f"- `{cmd}` on {mach}, {date}, commit {commit or '?'}: "
-        + ", ".join(f"`results/{n}.json`" for n in files)
-        for (cmd, mach, date, commit), files in seen.items()
-    ]
+        if data is not None:
+            groups.setdefault((data["command"], data["machine"]), []).append(data | {"_": name})
+    lines = []
+    for (cmd, mach), items in groups.items():
+        dates = sorted({d["date"] for d in items})
+        commits = list(dict.fromkeys(d.get("commit") or "?" for d in items))
+        loads = [d["load_average"][0] for d in items if d.get("load_average")]
+        when = dates[0] if len(dates) == 1 else f"{dates[0]} to {dates[-1]}"
+        busy = f"; load average {min(loads):.1f}–{max(loads):.1f}" if loads else ""
+        lines.append(
+            f"- `{cmd}`: {mach}; {when}; code at commit {', '.join(commits)}{busy}; "
+            + ", ".join(f"[`{d['_']}`](results/{d['_']}.json)" for d in items)
+        )
+    return lines
 
 
 # -- the frontier study ---------------------------------------------------------------------
@@ -289,14 +334,21 @@ def frontier_section(tasks=TASKS) -> list[str]:
             f"policies, {budget['episodes']} search episodes each, no early stop; "
             f"{plural(len(data['seeds']), 'seed')} per setting ({data['seeds']}).",
             "",
+            f"Task defaults used: {_defaults_text(data.get('defaults'))}.",
+            "",
             "| setting | held-out return, median (min … max) | predicates, median | "
-            "rules, median |",
-            "|---|---|---|---|",
+            "rules, median | as evolved, before `simplify`: rules, predicates |",
+            "|---|---|---|---|---|",
         ]
         for point in data["grid"]:
-            med, lo, hi = _summary(point["runs"])
-            preds = statistics.median(r["predicates"] for r in point["runs"])
-            rules = statistics.median(r["rules"] for r in point["runs"])
+            runs = point["runs"]
+            med, lo, hi = _summary(runs)
+            preds = statistics.median(r["predicates"] for r in runs)
+            rules = statistics.median(r["rules"] for r in runs)
+            evolved = (
+                f"{statistics.median(r['evolved_rules'] for r in runs):g}, "
+                f"{statistics.median(r['evolved_predicates'] for r in runs):g}"
+            )
             label = (
                 f"exactly {plural(point['value'], 'rule')} (λ = {point['lam']:g})"
                 if point["kind"] == "rules"
@@ -304,10 +356,17 @@ def frontier_section(tasks=TASKS) -> list[str]:
             )
             out.append(
                 f"| {label} | {signed(med)} ({signed(lo)} … {signed(hi)}) | {preds:g} | "
-                f"{rules:g} |"
+                f"{rules:g} | {evolved} |"
             )
         out += ["", f"![{task} frontier](frontier-{task}.png)", ""]
     return out
+
+
+def _defaults_text(defaults: dict | None) -> str:
+    if not defaults:
+        return "not recorded"
+    keys = ("max_rules", "max_predicates", "lam", "episodes")
+    return ", ".join(f"{'λ' if k == 'lam' else k} = {defaults[k]}" for k in keys)
 
 
 def ablation_section(tasks=TASKS) -> list[str]:
@@ -358,6 +417,15 @@ STUDY_INTRO = [
     "defaults except what the row changes, with a fixed budget (no early stop, so that every",
     "run of a task costs the same evaluations); the reported policy is chosen on validation",
     "episodes exactly as `basil evolve` chooses it (`select_final`, then `simplify`).",
+]
+
+ABLATION_INTRO = [
+    "Same loop, same budget, same seeds (0..4), the task's defaults; the only change is the",
+    "container that `basil` fills and breeds from: the MAP-Elites archive (`tb.archive()`,",
+    "cells over rules × mean |threshold|, its top K elites bred) or `ElitistPopulation` in",
+    "`bench/frontier.py` (the K fittest distinct policies ever seen, a (μ + λ) truncation;",
+    "K = 50, a quarter of the population, as for the archive). \"Threshold\": the task's",
+    "reward threshold (475, −110, −100), on the validation episodes during the run.",
 ]
 
 
@@ -422,7 +490,16 @@ def render() -> str:
     if frontier:
         lines += ["", "## Performance against complexity", "", *frontier]
     if ablation:
-        lines += ["## The MAP-Elites archive against a plain elitist population", "", *ablation]
+        lines += [
+            "## The MAP-Elites archive against a plain elitist population",
+            "",
+            *ABLATION_INTRO,
+            "",
+            *ablation,
+        ]
+    notes = BENCH / "results" / "NOTES.md"
+    if notes.exists():
+        lines += ["", notes.read_text(encoding="utf-8").rstrip()]
     lines += [
         "",
         "## Where these figures come from",
