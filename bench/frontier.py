@@ -247,11 +247,22 @@ def plot(task: str, path: Path) -> None:
             [e["test_mean"] for e in elites],
             s=14,
             color="0.75",
-            label="archive elites of one default run (seed 0)",
+            label="archive elites of one default run (seed 0; lower ones off the axis)",
             zorder=1,
         )
         front = _pareto([(e["predicates"], e["test_mean"]) for e in elites])
         ax.step(*zip(*front), where="post", color="0.55", linewidth=1, zorder=1)
+
+    # The y-axis spans the grid, the paper's points and the threshold; archive elites far
+    # below (policies that never swing up, never reach the flag) fall off the axis.
+    span = [r["test_mean"] for p in data["grid"] for r in p["runs"]]
+    if paper is not None:
+        span += [paper["test_mean"], float(report.PAPER_CLAIMS[task]["basil"][0].replace("−", "-"))]
+    if spec.reward_threshold is not None:
+        span.append(spec.reward_threshold)
+    low, high = min(span), max(span)
+    margin = max(0.15 * (high - low), 2.0)
+    ax.set_ylim(low - margin, high + margin)
 
     series = (("rules", "tab:blue", "o", -0.06), ("lambda", "tab:orange", "s", 0.06))
     for kind, colour, marker, shift in series:
@@ -306,7 +317,7 @@ def _pareto(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
     parser.add_argument("--rerun", action="store_true", help="ignore cached results")
     parser.add_argument("--plots-only", action="store_true", help="redraw from the caches")

@@ -4,12 +4,13 @@ held-out test episodes (``env.reset(seed=1_000_000 + i)``), on this machine.
 
     python bench/paper_table.py                  # reuse cached rows, compute missing ones
     python bench/paper_table.py --rerun basil    # rerun the BASIL rows (after new defaults)
-    python bench/paper_table.py --rerun dqn      # retrain DQN (about 15 min of CPU)
-    python bench/paper_table.py --skip-dqn       # no DQN rows (no 'baselines' extra needed)
+    python bench/paper_table.py --rerun dqn      # retrain DQN (about 11 min of CPU)
+    python bench/paper_table.py --skip-dqn       # train no DQN (cached DQN rows still shown)
 
 Each row is cached as JSON in ``bench/results/`` (``basil-TASK.json``, ``dqn-TASK.json``,
-``paper-TASK.json``) and ``bench/RESULTS.md`` is rendered from those files. The DQN rows
-need the optional extra: ``pip install -e ".[baselines]"``.
+``paper-TASK.json``) and ``bench/RESULTS.md`` is rendered from those files. Training DQN
+needs the optional extra, ``pip install -e ".[baselines]"``; reusing its cached rows does
+not.
 """
 
 from __future__ import annotations
@@ -221,7 +222,7 @@ def evaluate_dqn(model, task: str, seeds) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--rerun",
         nargs="+",
@@ -242,7 +243,12 @@ def main() -> None:
     args = parser.parse_args()
     rerun = {"basil", "dqn"} if "all" in args.rerun else set(args.rerun)
     kinds = set(args.only) - ({"dqn"} if args.skip_dqn else set())
-    if "dqn" in kinds:
+    train_dqn = [
+        task
+        for task in args.tasks
+        if "dqn" in kinds and ("dqn" in rerun or report.load(f"dqn-{task}") is None)
+    ]
+    if train_dqn:
         _import_baselines()  # fail at once, not after the BASIL rows
 
     print(f"command: {report.command()}")
@@ -256,7 +262,7 @@ def main() -> None:
                 report.save(f"basil-{task}", basil_rows(task, args.seeds))
             else:
                 report.warn_if_stale(cached)
-        if "dqn" in kinds and ("dqn" in rerun or report.load(f"dqn-{task}") is None):
+        if task in train_dqn:
             report.save(f"dqn-{task}", dqn_row(task))
     path = report.write_results()
     print(f"written: {path.relative_to(Path.cwd()) if path.is_relative_to(Path.cwd()) else path}")
