@@ -48,8 +48,10 @@ def archive_heatmap(archive: MapElites, path: str | Path | None = None, title: s
         >>> _ = archive.update(population)
         >>> path = pathlib.Path(tempfile.mkdtemp()) / "archive.png"
         >>> fig = archive_heatmap(archive, path, title="CartPole-v1")
-        >>> fig.axes[0].get_title(), path.read_bytes()[:4]
-        ('CartPole-v1: 7 elites', b'\\x89PNG')
+        >>> fig.axes[0].get_title() == f"CartPole-v1: {len(archive)} elites"
+        True
+        >>> path.read_bytes()[:4]
+        b'\\x89PNG'
     """
     bins = archive.bins + (1,) * max(0, 2 - len(archive.bins))
     grid = np.full(bins[:2], np.nan)

@@ -22,14 +22,17 @@ from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 # them can be overridden by a keyword of make_toolbox.
 TASK_DEFAULTS: dict[str, dict] = {
     "CartPole-v1": dict(max_rules=2, lam=1.0),
-    "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3),
-    "Acrobot-v1": dict(max_rules=5, lam=0.25),
+    "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20),
+    "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50),
     # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so more
     # episodes, fewer validation episodes, room for a heuristic's rules (issue 9).
     "LunarLander-v3": dict(
         max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
     ),
 }
+# Cells along the mean |threshold| axis of the default archive: enough that the elites
+# bred from each generation are many distinct policies even with one or two rules.
+THRESHOLD_BINS = 40
 BASE_DEFAULTS = dict(
     n_rules=None,
     max_rules=5,
@@ -101,8 +104,8 @@ def make_toolbox(
         **config: any key of :data:`BASE_DEFAULTS` (``n_rules``, ``max_rules``, ``lam``,
             ``episodes``, ``descriptor`` ("structure", "behaviour" or a callable), ...).
             ``confirm=k, confirm_episodes=e``: every generation, the ``k`` fittest
-            newcomers are evaluated on ``e`` more episodes before they meet the archive
-            (for noisy tasks; 0 turns it off).
+            policies (newcomers and elites alike) are evaluated on ``e`` more episodes
+            before they meet the archive (for noisy tasks; 0 turns it off).
 
     Example:
         >>> tb = make_toolbox("CartPole-v1", seed=0)
@@ -232,7 +235,7 @@ def _descriptor(spec: TaskSpec, space: SearchSpace, cfg: dict):
         return BehaviourDescriptor(dims=dims, labels=labels), bins, ranges
     top = max(abs(t) for values in space.thresholds for t in values) or 1.0
     rule_bins = space.max_rules
-    bins = tuple(cfg["bins"] or (rule_bins, 10))
+    bins = tuple(cfg["bins"] or (rule_bins, THRESHOLD_BINS))
     ranges = ((0.5, space.max_rules + 0.5), (0.0, top))
     return StructureDescriptor(), bins, ranges
 
@@ -256,15 +259,14 @@ def _evaluate_one(individual: Policy, *, evaluator: Evaluator, seeds) -> tuple[f
 
 def _evaluate_generation(population: Sequence[Policy], generation: int, *, toolbox) -> int:
     """Generation ``generation``'s episodes for all; then ``confirm_episodes`` more for the
-    ``confirm`` fittest newcomers, so a policy lucky on a few episodes does not take an
-    archive cell."""
+    ``confirm`` fittest, so a policy lucky on a few episodes does not take an archive cell
+    and an elite's estimate sharpens fastest where it matters."""
     cfg = toolbox.config
-    newcomers = [p for p in population if not p.fitness.valid]
     seeds = search_seeds(toolbox.seed, generation, cfg["episodes"])
     n = toolbox.evaluator(population, seeds, map=toolbox.map)
-    if not cfg["confirm"] or not newcomers:
+    if not cfg["confirm"] or not population:
         return n
-    ranked = sorted(newcomers, key=lambda p: p.fitness.values[0], reverse=True)
+    ranked = sorted(population, key=lambda p: p.fitness.values[0], reverse=True)
     extra = confirm_seeds(toolbox.seed, generation, cfg["confirm_episodes"])
     return n + toolbox.evaluator(ranked[: cfg["confirm"]], extra, map=toolbox.map)
 

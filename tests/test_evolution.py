@@ -46,24 +46,31 @@ def test_elites_accumulate_episodes_across_generations():
     assert p.mean_return == pytest.approx(both.mean())
 
 
-def test_confirm_gives_the_fittest_newcomers_more_episodes():
+def test_confirm_gives_the_fittest_of_a_generation_more_episodes():
     tb = bg.make_toolbox("CartPole-v1", seed=0, episodes=5, confirm=2, confirm_episodes=7)
     elite = bg.parse("if s[3] > 0 then 1 else 0")
-    tb.evaluator([elite], search_seeds(0, 1, 5))  # an elite carried over: merged, not confirmed
+    tb.evaluator([elite], search_seeds(0, 1, 5))  # an elite carried over: merged
     newcomers = [bg.parse(t) for t in (
-        "if s[3] > 0 then 1 else 0", "if s[2] > 0 then 1 else 0", "if s[0] > 0 then 1 else 0",
+        "if s[2] > 0 then 1 else 0", "if s[0] > 0 then 1 else 0", "if s[1] > 0 then 1 else 0",
     )]
-    assert tb.evaluate_population([elite] + newcomers, 2) == 4 + 2
-    assert elite.n_episodes == 10
-    first = bg.evaluate(newcomers, "CartPole-v1", seeds=search_seeds(0, 2, 5)).mean(axis=1)
-    fittest = set(np.argsort(-first, kind="stable")[:2])
-    assert [p.n_episodes for p in newcomers] == [12 if i in fittest else 5 for i in range(3)]
-    confirmed = newcomers[min(fittest)]
-    seeds = np.concatenate([search_seeds(0, 2, 5), confirm_seeds(0, 2, 7)])
-    assert confirmed.mean_return == pytest.approx(
-        bg.evaluate([confirmed], "CartPole-v1", seeds=seeds).mean()
-    )
-    assert not set(confirm_seeds(0, 2, 7)) & set(search_seeds(0, 2, 5))
+    population = [elite] + newcomers
+    assert tb.evaluate_population(population, 2) == 4 + 2
+    gen = search_seeds(0, 2, 5)
+    means = [
+        bg.evaluate([elite], "CartPole-v1", seeds=np.concatenate([search_seeds(0, 1, 5), gen]))
+    ] + [bg.evaluate([p], "CartPole-v1", seeds=gen) for p in newcomers]
+    fitness = [float(m.mean()) - 1.0 for m in means]
+    fittest = set(np.argsort(-np.array(fitness), kind="stable")[:2])
+    before = [10, 5, 5, 5]
+    assert [p.n_episodes for p in population] == [
+        n + 7 if i in fittest else n for i, n in enumerate(before)
+    ]
+    confirmed = population[max(fittest)]
+    extra = bg.evaluate([confirmed], "CartPole-v1", seeds=confirm_seeds(0, 2, 7))
+    total = fitness[max(fittest)] + 1.0
+    n = before[max(fittest)]
+    assert confirmed.mean_return == pytest.approx((total * n + extra.sum()) / (n + 7))
+    assert not set(confirm_seeds(0, 2, 7)) & set(gen)
 
 
 def test_statistics_names_that_clash_with_the_logbook_are_refused():
