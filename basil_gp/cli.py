@@ -502,7 +502,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--confirm",
         type=int,
         metavar="K",
-        help="the K fittest policies of each generation get more episodes (MountainCar 20, Acrobot 50)",
+        help="the K fittest policies of each generation get more episodes "
+        "(MountainCar 20, Acrobot 50)",
     )
     p.add_argument(
         "--confirm-episodes",
