@@ -522,7 +522,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--test-elites",
         dest="test_elites",
         type=int,
-        help="held-out test of only the N fittest elites in archive.json (all; LunarLander 20)",
+        help="held-out test of only the N fittest elites in archive.json (50; LunarLander 20)",
     )
     p.add_argument(
         "--checkpoint-every",

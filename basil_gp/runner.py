@@ -232,23 +232,22 @@ def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
     return toolbox.seed_population(texts, config.population)
 
 
-# Tasks whose episodes are slow to run (no vectorised kernel): only the fittest elites
-# get the held-out test in archive.json, unless test_elites says otherwise.
-DEFAULT_TEST_ELITES = {"LunarLander-v3": 20}
+# Only the fittest elites get the held-out test in archive.json (it costs as many
+# episodes per elite as the best policy's), fewer where episodes are slow to run;
+# test_elites says otherwise.
+TEST_ELITES = 50
+TASK_TEST_ELITES = {"LunarLander-v3": 20}
 
 
-def _test_elites_limit(config: RunConfig, spec) -> int | None:
-    """How many elites, fittest first, get the held-out test (``None``: all)."""
+def _test_elites_limit(config: RunConfig, spec) -> int:
+    """How many elites, fittest first, get the held-out test."""
     if config.test_elites is not None:
         return config.test_elites
-    return DEFAULT_TEST_ELITES.get(spec.id)
+    return TASK_TEST_ELITES.get(spec.id, TEST_ELITES)
 
 
-def _test_elites(archive: MapElites, toolbox, seeds, limit: int | None = None) -> None:
-    if limit is None:
-        elites = [elite for _, elite in archive.items()]
-    else:
-        elites = archive.top(limit)
+def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:
+    elites = archive.top(limit)
     returns, _ = toolbox.evaluator.returns(elites, seeds, map=toolbox.map)
     for elite, row in zip(elites, returns):
         elite.test = {"mean": float(row.mean()), "std": float(row.std())}
