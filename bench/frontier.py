@@ -238,7 +238,7 @@ def plot(task: str, path: Path) -> None:
     ablation = report.load(f"ablation-{task}")
     paper = report.load(f"paper-{task}")
     spec = get_task(task)
-    fig, ax = plt.subplots(figsize=(7, 4.6), dpi=110)
+    fig, ax = plt.subplots(figsize=(9.5, 4.6), dpi=110)
 
     if ablation is not None and ablation["archive"][0].get("archive"):
         elites = ablation["archive"][0]["archive"]
@@ -247,7 +247,7 @@ def plot(task: str, path: Path) -> None:
             [e["test_mean"] for e in elites],
             s=14,
             color="0.75",
-            label="archive elites of one default run (seed 0; lower ones off the axis)",
+            label="archive elites of one default run\n(seed 0; lower ones off the axis)",
             zorder=1,
         )
         front = _pareto([(e["predicates"], e["test_mean"]) for e in elites])
@@ -301,7 +301,7 @@ def plot(task: str, path: Path) -> None:
     ax.set_xlabel("predicates of the reported policy (median over seeds)")
     ax.set_ylabel("held-out return, 1,000 episodes (median, min–max)")
     ax.set_title(f"{task}: performance against complexity")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
