@@ -16,6 +16,9 @@ The lints, by ``kind``:
 - ``never-holds``: a condition that is empty over the reals (lower >= upper).
 - ``shadowed-rule``: a rule whose box lies inside an earlier rule's box, so the earlier
   rule always fires first.
+- ``subsumed-rule``: a rule whose box lies inside the box of the next rule that stays,
+  which picks the same action: without it, its states reach that rule and get the same
+  action.
 - ``repeats-fallback``: a trailing rule that picks the fallback's action anyway.
 """
 
@@ -36,6 +39,7 @@ KINDS: tuple[str, ...] = (
     "implied-predicate",
     "never-holds",
     "shadowed-rule",
+    "subsumed-rule",
     "repeats-fallback",
 )
 """Every lint kind, in the order a rule's lints are listed."""
@@ -245,7 +249,8 @@ def lints(policy: Policy) -> list[Lint]:
                 )
             )
             dead.add(i)
-    found += _trailing_fallback_lints(policy, dead)
+    trailing = _trailing_fallback_lints(policy, dead)
+    found += trailing + _subsumed_lints(policy, boxes, dead | {x.rule - 1 for x in trailing})
     found.sort(key=lambda lint: (lint.rule, KINDS.index(lint.kind), lint.predicate or 0))
     return found
 
@@ -365,6 +370,35 @@ def _predicate_lints(rule: Rule, number: int) -> list[Lint]:
                     k + 1,
                 )
             )
+    return found
+
+
+def _subsumed_lints(policy: Policy, boxes: list[Box], gone: set[int]) -> list[Lint]:
+    """Rules inside the box of the next rule that stays, with its action.
+
+    ``gone``: the rules other lints remove. Checked from the end, so a chain of such
+    rules goes down to its last one, which holds wherever any of them does.
+    """
+    found = []
+    nxt = None
+    for i in reversed(range(len(policy))):
+        if i in gone:
+            continue
+        if (
+            nxt is not None
+            and policy[i].action == policy[nxt].action
+            and _inside(boxes[i], boxes[nxt])
+        ):
+            found.append(
+                Lint(
+                    i + 1,
+                    "subsumed-rule",
+                    f"can go: rule {nxt + 1} picks the same action and holds wherever "
+                    f"rule {i + 1} does",
+                )
+            )
+        else:
+            nxt = i
     return found
 
 

@@ -317,6 +317,35 @@ def test_shadowing_is_conservative_about_nan_and_infinity():
     assert kinds("if s[0] > 0 then 1 elif s[0] < 1 then 2 elif s[0] > -1 then 0 else 1") == []
 
 
+def test_a_rule_inside_the_next_rule_with_the_same_action_can_go():
+    text = "if s[4] > 2 then 0\nelif s[4] > 0 then 0\nelse 2"
+    (lint,) = verify(text).lints
+    assert (lint.rule, lint.kind) == (1, "subsumed-rule")
+    assert str(lint) == (
+        "rule 1: can go: rule 2 picks the same action and holds wherever rule 1 does (warning)"
+    )
+    assert unparse(simplify(parse(text))) == "if s[4] > 0.0 then 0\nelse 2\n"
+    # A chain goes down to its last rule; a dead rule in between is skipped.
+    chain = (
+        "if s[0] > 2 then 1 elif s[0] > 2 then 0 elif s[0] > 1 then 1 elif s[0] > 0 then 1 "
+        "else 0"
+    )
+    assert kinds(chain) == [(1, "subsumed-rule"), (2, "shadowed-rule"), (3, "subsumed-rule")]
+    assert unparse(simplify(parse(chain))) == "if s[0] > 0.0 then 1\nelse 0\n"
+    # Rule 1 is not inside rule 2, but rule 2 goes and rule 1 is inside rule 3.
+    skip = "if s[0] > 2 then 1 elif s[1] > 0 and s[0] > 0 then 1 elif s[0] > 0 then 1 else 0"
+    assert kinds(skip) == [(1, "subsumed-rule"), (2, "subsumed-rule")]
+    assert unparse(simplify(parse(skip))) == "if s[0] > 0.0 then 1\nelse 0\n"
+    # Another action, or a box that is not inside the next one: kept.
+    assert kinds("if s[0] > 2 then 1 elif s[0] > 0 then 2 else 0") == []
+    assert kinds("if s[0] > 0 and s[1] > 0 then 1 elif s[0] > 0 then 1 else 0") == [
+        (1, "subsumed-rule")
+    ]
+    assert kinds("if s[0] > 0 then 1 elif s[0] > 0 and s[1] > 0 then 1 else 0") == [
+        (2, "shadowed-rule")
+    ]
+
+
 def test_trailing_rules_that_repeat_the_fallback():
     text = (
         "if s[0] > 0 then 1\n"
@@ -348,6 +377,7 @@ def test_lints_are_sorted_and_kinds_are_known():
         "implied-predicate",
         "never-holds",
         "shadowed-rule",
+        "subsumed-rule",
         "repeats-fallback",
     }
 
