@@ -69,6 +69,10 @@ def archive_heatmap(archive: MapElites, path: str | Path | None = None, title: s
     )
     fig.colorbar(image, ax=ax, label="fitness")
     ax.set_xlabel(labels[0])
+    if labels[0] == "rules":  # the structure descriptor: whole rule counts
+        from matplotlib.ticker import MaxNLocator
+
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(labels[1])
     ax.set_title(f"{title}: {len(archive)} elites")
     return _finish(fig, path)
