@@ -74,7 +74,7 @@ class AcrobotKernel:
     n_actions = 3
 
     def __init__(self, capacity: int):
-        self._buf = np.empty((30, capacity))
+        self._buf = np.empty((32, capacity))
         self._flag = np.empty(capacity, dtype=bool)
         m = exact_math()
         self._pow2, self._sin, self._cos = m.pow2, m.sin, m.cos
@@ -155,44 +155,45 @@ class AcrobotKernel:
         np.divide(dd1, d1, out=dd1)
 
     def step(self, s: np.ndarray, a: np.ndarray, obs: np.ndarray, term: np.ndarray) -> None:
-        """Advance every environment one step in place; write observations and ends."""
+        """Advance every environment one step in place; write observations and ends.
+
+        The four state rows go through each Runge-Kutta combination together, as one
+        ``[4, n]`` array: the same operations on every element, fewer NumPy calls.
+        """
         n = s.shape[1]
         sin, cos = self._sin, self._cos
+        mul, add = np.multiply, np.add
         b = self._buf[:, :n]
         y0 = s[:4]
         ks = (b[0:4], b[4:8], b[8:12], b[12:16])  # each: dtheta1, dtheta2, dd1, dd2
         y = b[16:20]  # the stage's input state
         cs = b[20:22]  # cos, sin of the stage's theta2
         tmp = b[22:27]
-        acc = b[27]
+        acc = b[28:32]
         # rk4: k1 = f(y0); k2 = f(y0 + dt2 k1); k3 = f(y0 + dt2 k2); k4 = f(y0 + dt k3)
         for stage, k in enumerate(ks):
             if stage == 0:
-                th1, th2, dth1, dth2 = y0
+                state = y0
                 c2, s2 = s[4], s[5]
             else:
-                h = RK_DT if stage == 3 else RK_DT2
-                prev = ks[stage - 1]
-                for i in range(4):
-                    np.multiply(h, prev[i], out=y[i])
-                    np.add(y0[i], y[i], out=y[i])
-                th1, th2, dth1, dth2 = y
+                mul(RK_DT if stage == 3 else RK_DT2, ks[stage - 1], out=y)
+                add(y0, y, out=y)
+                state = y
                 c2, s2 = cs
-                cos(th2, out=c2)
-                sin(th2, out=s2)
-            k[0][...] = dth1
-            k[1][...] = dth2
+                cos(y[1], out=c2)
+                sin(y[1], out=s2)
+            th1, th2, dth1, dth2 = state
+            k[0:2] = state[2:4]
             self._dsdt(th1, th2, dth1, dth2, c2, s2, a, k[2], k[3], tmp)
         # y0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         k1, k2, k3, k4 = ks
-        for i in range(4):
-            np.multiply(2, k2[i], out=acc)
-            np.add(k1[i], acc, out=acc)
-            np.multiply(2, k3[i], out=y[i])
-            np.add(acc, y[i], out=acc)
-            np.add(acc, k4[i], out=acc)
-            np.multiply(RK_DT6, acc, out=acc)
-            np.add(y0[i], acc, out=y0[i])
+        mul(2, k2, out=acc)
+        add(k1, acc, out=acc)
+        mul(2, k3, out=y)
+        add(acc, y, out=acc)
+        add(acc, k4, out=acc)
+        mul(RK_DT6, acc, out=acc)
+        add(y0, acc, out=y0)
         # wrap the angles into [-pi, pi], bound the velocities
         for i in (0, 1):
             _wrap(y0[i], -pi, pi)
@@ -204,18 +205,16 @@ class AcrobotKernel:
         sin(y0[0], out=s0)
         cos(y0[1], out=s[4])
         sin(y0[1], out=s[5])
-        obs[0] = c0
-        obs[1] = s0
-        obs[2] = s[4]
-        obs[3] = s[5]
+        obs[0:2] = b[20:22]
+        obs[2:4] = s[4:6]
         obs[4:6] = y0[2:4]
         # terminal: -cos(s[0]) - cos(s[1] + s[0]) > 1.0
-        t = b[22]
-        np.add(y0[1], y0[0], out=t)
+        t, neg = b[22], b[23]
+        add(y0[1], y0[0], out=t)
         cos(t, out=t)
-        np.negative(c0, out=acc)
-        np.subtract(acc, t, out=acc)
-        np.greater(acc, 1.0, out=term)
+        np.negative(c0, out=neg)
+        np.subtract(neg, t, out=neg)
+        np.greater(neg, 1.0, out=term)
 
 
 def _wrap(x: np.ndarray, m: float, big_m: float) -> None:
