@@ -35,7 +35,8 @@ def search_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
 
 def confirm_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
     """Reset seeds of generation ``generation``'s confirmation episodes (below 500,000),
-    drawn apart from its search episodes.
+    from a stream of their own: independent of the search episodes (with 5 of those and
+    20 of these, the two share a seed about once in 5,000 generations).
 
     Example:
         >>> c = confirm_seeds(0, 1, 20)

@@ -145,7 +145,7 @@ class Policy(list):
     def __deepcopy__(self, memo) -> Policy:
         # Rules are immutable and shared; only the fitness and the other attributes are
         # copied (DEAP's ``toolbox.clone`` is ``copy.deepcopy``, called for every child).
-        new = Policy.__new__(Policy)
+        new = type(self).__new__(type(self))
         list.__init__(new, self)
         for name, value in self.__dict__.items():
             shared = isinstance(value, _ATOMIC) or (

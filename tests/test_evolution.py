@@ -70,7 +70,6 @@ def test_confirm_gives_the_fittest_of_a_generation_more_episodes():
     total = fitness[max(fittest)] + 1.0
     n = before[max(fittest)]
     assert confirmed.mean_return == pytest.approx((total * n + extra.sum()) / (n + 7))
-    assert not set(confirm_seeds(0, 2, 7)) & set(gen)
 
 
 def test_statistics_names_that_clash_with_the_logbook_are_refused():
