@@ -33,18 +33,27 @@ def search_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
     return rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
 
 
-def confirm_seeds(seed: int, generation: int, episodes: int) -> np.ndarray:
+def confirm_seeds(seed: int, generation: int, episodes: int, exclude=()) -> np.ndarray:
     """Reset seeds of generation ``generation``'s confirmation episodes (below 500,000),
-    from a stream of their own: independent of the search episodes (with 5 of those and
-    20 of these, the two share a seed about once in 5,000 generations).
+    from a stream of their own and never one of ``exclude`` (its search episodes).
 
     Example:
-        >>> c = confirm_seeds(0, 1, 20)
-        >>> len(c), bool((c < 500_000).all()), bool((c == confirm_seeds(0, 1, 20)).all())
-        (20, True, True)
+        >>> search = search_seeds(0, 1, 5)
+        >>> c = confirm_seeds(0, 1, 20, exclude=search)
+        >>> len(set(c)), bool((c < 500_000).all()), bool(set(c) & set(search))
+        (20, True, False)
+        >>> bool((c == confirm_seeds(0, 1, 20, exclude=search)).all())
+        True
     """
     rng = np.random.default_rng([int(seed), int(generation), 0xC0F1])
-    return rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
+    drawn = rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
+    while True:  # a clash is rare (5 of 500,000 seeds); redraw only the clashing ones
+        _, first = np.unique(drawn, return_index=True)
+        clash = np.isin(drawn, exclude)
+        clash[np.setdiff1d(np.arange(len(drawn)), first)] = True  # repeats, too
+        if not clash.any():
+            return drawn
+        drawn[clash] = rng.integers(SEARCH_SEED_LIMIT, size=int(clash.sum()))
 
 
 def validation_seeds(episodes: int) -> np.ndarray:

@@ -146,6 +146,7 @@ class Policy(list):
         # Rules are immutable and shared; only the fitness and the other attributes are
         # copied (DEAP's ``toolbox.clone`` is ``copy.deepcopy``, called for every child).
         new = type(self).__new__(type(self))
+        memo[id(self)] = new
         list.__init__(new, self)
         for name, value in self.__dict__.items():
             shared = isinstance(value, _ATOMIC) or (

@@ -267,7 +267,7 @@ def _evaluate_generation(population: Sequence[Policy], generation: int, *, toolb
     if not cfg["confirm"] or not population:
         return n
     ranked = sorted(population, key=lambda p: p.fitness.values[0], reverse=True)
-    extra = confirm_seeds(toolbox.seed, generation, cfg["confirm_episodes"])
+    extra = confirm_seeds(toolbox.seed, generation, cfg["confirm_episodes"], exclude=seeds)
     return n + toolbox.evaluator(ranked[: cfg["confirm"]], extra, map=toolbox.map)
 
 

@@ -66,10 +66,18 @@ def test_confirm_gives_the_fittest_of_a_generation_more_episodes():
         n + 7 if i in fittest else n for i, n in enumerate(before)
     ]
     confirmed = population[max(fittest)]
-    extra = bg.evaluate([confirmed], "CartPole-v1", seeds=confirm_seeds(0, 2, 7))
+    extra = bg.evaluate([confirmed], "CartPole-v1", seeds=confirm_seeds(0, 2, 7, exclude=gen))
     total = fitness[max(fittest)] + 1.0
     n = before[max(fittest)]
     assert confirmed.mean_return == pytest.approx((total * n + extra.sum()) / (n + 7))
+    assert not set(confirm_seeds(0, 2, 7, exclude=gen)) & set(gen)
+
+
+def test_confirm_seeds_never_repeat_a_search_seed():
+    search = confirm_seeds(3, 9, 50)  # any seeds to avoid, e.g. a clash forced on purpose
+    again = confirm_seeds(3, 9, 50, exclude=search[:10])
+    assert not set(again) & set(search[:10]) and len(set(again)) == 50
+    assert list(again[10:]) == list(search[10:])  # only the clashing ones are redrawn
 
 
 def test_statistics_names_that_clash_with_the_logbook_are_refused():
