@@ -10,6 +10,7 @@ import basil_gp.engine as engine
 from basil_gp.engine import Evaluation, evaluate
 from basil_gp.engine.exact import check_exact_math
 from basil_gp.engine.generic import rollout_generic
+from basil_gp.engine.jit import jit_ready
 from basil_gp.engine.native import native_kernel
 from basil_gp.engine.reference import reference_episode, reference_returns
 from basil_gp.errors import PolicyTaskError, TaskError
@@ -51,17 +52,20 @@ HAND = {
     ],
 }
 EPISODES = {"CartPole-v1": 6, "MountainCar-v0": 5, "Acrobot-v1": 3}
+BACKENDS = ("numba", "numpy")  # the compiled kernels and the NumPy array kernels
 
 
 def test_exact_math_holds_on_this_machine():
     assert check_exact_math() == {"pow2": True, "sin": True, "cos": True, "math_cos": True}
+    assert jit_ready()
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("task", sorted(HAND))
-def test_native_equals_gymnasium_hand_written(task):
+def test_native_equals_gymnasium_hand_written(task, backend):
     assert native_kernel(task) is not None
     seeds = list(range(100, 100 + EPISODES[task]))
-    got = evaluate(HAND[task], task, seeds=seeds, details=True)
+    got = evaluate(HAND[task], task, seeds=seeds, details=True, backend=backend)
     want = reference_returns(HAND[task], task, seeds)
     assert np.array_equal(got.returns, want)
     limit = gym.spec(task).max_episode_steps
@@ -69,11 +73,12 @@ def test_native_equals_gymnasium_hand_written(task):
     assert (got.lengths == limit).any() and (got.lengths < limit).any()
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("task", sorted(HAND))
-def test_native_equals_gymnasium_random_policies_in_detail(task):
+def test_native_equals_gymnasium_random_policies_in_detail(task, backend):
     policies = random_policies(task, 12, seed=4)
     seeds = [7, 1_000_003]
-    got = evaluate(policies, task, seeds=seeds, details=True, max_batch=5)
+    got = evaluate(policies, task, seeds=seeds, details=True, max_batch=5, backend=backend)
     env = gym.make(task)
     for i, p in enumerate(policies):
         counts = np.zeros(len(p) + 1, dtype=np.int64)
@@ -87,6 +92,32 @@ def test_native_equals_gymnasium_random_policies_in_detail(task):
         assert got.rule_counts[i, : len(p)].tolist() == counts[:-1].tolist()
         assert got.rule_counts[i, -1] == counts[-1]
         assert not got.rule_counts[i, len(p) : -1].any()
+
+
+@pytest.mark.parametrize("task", sorted(HAND))
+def test_compiled_kernels_equal_numpy_kernels(task):
+    policies = random_policies(task, 40, seed=11) + HAND[task]
+    seeds = list(range(500, 512))
+    compiled = evaluate(policies, task, seeds=seeds, details=True, backend="numba")
+    arrays = evaluate(policies, task, seeds=seeds, details=True, backend="numpy")
+    for name in ("returns", "lengths", "state_mean", "state_min", "state_max", "rule_counts"):
+        assert np.array_equal(getattr(compiled, name), getattr(arrays, name)), name
+
+
+def test_compiled_square_is_the_c_library_pow():
+    from basil_gp.engine.jit import TWO, _math_sample
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([
+        rng.uniform(-30, 30, 300_000), rng.normal(0, 1, 300_000), rng.uniform(1, 2, 300_000),
+        2.0 ** rng.integers(-600, 600, 1000), [0.0, -0.0, 1e-300, 1e300, np.inf, -np.inf],
+    ])
+    out = np.empty((3, len(x)))
+    _math_sample(x, TWO, out)
+    with np.errstate(over="ignore"):
+        want, product = np.float_power(x, 2.0), x * x
+    assert np.array_equal(out[2], want)
+    assert (want != product).sum() > 100  # the sample does hit pow's own roundings
 
 
 def test_default_seed_convention_and_single_policy():
@@ -108,9 +139,11 @@ def test_default_seed_convention_and_single_policy():
 )
 def test_max_batch_chunking_gives_identical_results(task, batches):
     policies = random_policies(task, 7, seed=9) + HAND[task]
-    full = evaluate(policies, task, episodes=3, details=True)
+    full = evaluate(policies, task, episodes=3, details=True, backend="numpy")
     for max_batch in batches:
-        part = evaluate(policies, task, episodes=3, details=True, max_batch=max_batch)
+        part = evaluate(
+            policies, task, episodes=3, details=True, max_batch=max_batch, backend="numpy"
+        )
         for name in ("returns", "lengths", "state_mean", "state_min", "state_max", "rule_counts"):
             assert np.array_equal(getattr(full, name), getattr(part, name)), name
 
@@ -222,3 +255,5 @@ def test_bad_arguments():
         evaluate(p, "CartPole-v1", episodes=2, max_batch=0)
     with pytest.raises(TypeError, match="Policy"):
         evaluate(["if s[0] > 0 then 1 else 0"], "CartPole-v1", episodes=1)
+    with pytest.raises(ValueError, match="backend must be one of auto, numba, numpy"):
+        evaluate(p, "CartPole-v1", episodes=1, backend="cuda")

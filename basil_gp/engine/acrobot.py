@@ -84,7 +84,8 @@ class AcrobotKernel:
         """The torque of each action (``AVAIL_TORQUE``), widened as ``np.append`` does."""
         return np.array(AVAIL_TORQUE, dtype=np.float64)
 
-    def load(self, raw_state: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def load(raw_state: np.ndarray) -> np.ndarray:
         """Kernel state ``[6, E]`` from the unwrapped (float32) ``state`` of each start."""
         s = np.empty((6, raw_state.shape[1]))
         s[:4] = raw_state

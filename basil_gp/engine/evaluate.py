@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import PolicyTaskError, TaskError
+from ..errors import BasilError, PolicyTaskError, TaskError
 from ..policy import Policy
 from ..tasks import TaskSpec, check_policy_fits, get_task
 from .compiled import compile_policies
@@ -18,6 +18,7 @@ from .native import native_kernel, rollout_native
 DEFAULT_EPISODES = 100
 NATIVE_BATCH = 8192  # environments stepped together by a native kernel
 GENERIC_BATCH = 32  # environment copies stepped together on the generic path
+BACKENDS = ("auto", "numba", "numpy")
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,7 @@ def evaluate(
     seeds: Sequence[int] | None = None,
     max_batch: int | None = None,
     details: bool = False,
+    backend: str = "auto",
 ) -> np.ndarray | Evaluation:
     """Undiscounted returns ``[P, E]`` of every policy on the same ``E`` episodes.
 
@@ -66,7 +68,9 @@ def evaluate(
     every return equals, exactly, the one a plain ``gymnasium.make`` + ``step`` loop with
     :meth:`Policy.act <basil_gp.Policy.act>` gets. CartPole-v1, MountainCar-v0 and
     Acrobot-v1 run on native NumPy kernels; any other registered task with a flat Box
-    observation and Discrete actions runs through Gymnasium's vector API.
+    observation and Discrete actions runs through Gymnasium's vector API. The native
+    kernels run compiled with Numba where it is installed and exact on the machine
+    (:mod:`basil_gp.engine.jit`), as NumPy array code otherwise.
 
     Args:
         policies: a sequence of policies (or a single one).
@@ -77,6 +81,8 @@ def evaluate(
         max_batch: most environments stepped at once (the work is split to fit).
         details: return an :class:`Evaluation` with lengths, observation statistics
             and rule counts instead of the returns alone.
+        backend: how the native kernels run: ``"auto"`` (compiled where possible),
+            ``"numba"`` (compiled, or an error) or ``"numpy"``; the returns are the same.
 
     Raises:
         TaskError: an unknown id or unsupported spaces.
@@ -107,13 +113,20 @@ def evaluate(
     max_steps = _time_limit(spec)
     if max_batch is not None and operator.index(max_batch) < 1:
         raise ValueError(f"max_batch must be a positive int, got {max_batch!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     compiled = compile_policies(policies)
     kernel = native_kernel(spec.id)
     if kernel is not None and (spec.obs_dim, spec.n_actions) == (kernel.obs_dim, kernel.n_actions):
-        run = rollout_native(
-            kernel, compiled, spec.id, seeds, max_steps,
-            capacity=max_batch or NATIVE_BATCH, details=details,
-        )
+        if backend != "numpy" and _compiled_ready(backend):
+            from .jit import rollout_jit
+
+            run = rollout_jit(kernel, compiled, spec.id, seeds, max_steps, details=details)
+        else:
+            run = rollout_native(
+                kernel, compiled, spec.id, seeds, max_steps,
+                capacity=max_batch or NATIVE_BATCH, details=details,
+            )
     else:
         run = rollout_generic(
             compiled, spec.id, seeds, max_steps, n_envs=max_batch or GENERIC_BATCH,
@@ -129,6 +142,20 @@ def evaluate(
         state_max=run.state_max.astype(np.float64),
         rule_counts=run.rule_counts,
     )
+
+
+def _compiled_ready(backend: str) -> bool:
+    from .jit import jit_ready  # imports Numba: only once a native task is evaluated
+
+    if jit_ready():
+        return True
+    if backend == "numba":
+        raise BasilError(
+            "the compiled kernels need Numba, installed and giving NumPy's sin, cos and pow "
+            "bits on this machine; install it with: pip install numba, or use "
+            "backend='numpy'"
+        )
+    return False
 
 
 def _resolve_seeds(episodes, seed, seeds) -> list[int]:
