@@ -4,9 +4,11 @@ On one core (BLAS/OpenMP threads pinned to 1 before NumPy loads), for each nativ
 and two populations of 200 policies: "random" (random 1-5-rule policies, as a first
 generation) and "evolved" (variants of hand-written good policies with thresholds moved
 and random rules inserted, as a population after some search). The engine runs each
-population x 100 episodes in one call; the plain loop (``gymnasium.make`` +
+population x 100 episodes in one call, once per backend (``numba``: the compiled kernels,
+the default; ``numpy``: the array kernels); the plain loop (``gymnasium.make`` +
 ``env.step`` + ``Policy.act``) runs the same policies on the first 3 of those seeds.
-Figures are medians of several repeats, side by side in one run.
+Figures are medians of several repeats, side by side in one run; the ratio is the
+default backend's.
 
     env -u OPENBLAS_CORETYPE python bench/throughput.py [--repeats 5]
 """
@@ -37,13 +39,14 @@ TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 SEED = 1_000_000
 
 
-def engine_rate(policies, task, episodes, repeats) -> tuple[float, int]:
-    steps = int(evaluate(policies, task, episodes=episodes, seed=SEED, details=True).lengths.sum())
+def engine_rate(policies, task, episodes, repeats, backend) -> tuple[float, int]:
+    run = evaluate(policies, task, episodes=episodes, seed=SEED, details=True, backend=backend)
+    steps = int(run.lengths.sum())  # (also compiles the kernels, or loads them, first)
     rates = []
     for _ in range(repeats):
         starts._start.cache_clear()  # count Gymnasium's resets too
         t = time.perf_counter()
-        evaluate(policies, task, episodes=episodes, seed=SEED)
+        evaluate(policies, task, episodes=episodes, seed=SEED, backend=backend)
         rates.append(steps / (time.perf_counter() - t))
     return statistics.median(rates), steps
 
@@ -81,16 +84,17 @@ def main() -> None:
     print(f"batch: {args.policies} policies x {args.episodes} episodes (seeds {SEED}+i) for "
           f"the engine, x {args.gym_episodes} for the loop; median of {args.repeats} (engine) "
           "/ 3 (loop) repeats")
-    print(f"{'task':16s}{'population':>11s}{'engine steps/s':>16s}{'gym steps/s':>13s}"
-          f"{'ratio':>7s}{'engine steps':>14s}{'mean length':>13s}")
+    print(f"{'task':16s}{'population':>11s}{'numba steps/s':>15s}{'numpy steps/s':>15s}"
+          f"{'gym steps/s':>13s}{'ratio':>7s}{'engine steps':>14s}{'mean length':>13s}")
     for task in TASKS:
         for name, make in (("random", random_policies), ("evolved", evolved_like)):
             policies = make(task, args.policies, seed=1)
-            e_rate, e_steps = engine_rate(policies, task, args.episodes, args.repeats)
+            rate, steps = engine_rate(policies, task, args.episodes, args.repeats, "numba")
+            array_rate, _ = engine_rate(policies, task, args.episodes, args.repeats, "numpy")
             g_rate, _ = gym_rate(policies, task, args.gym_episodes, 3)
-            mean = e_steps / (args.policies * args.episodes)
-            print(f"{task:16s}{name:>11s}{e_rate:16,.0f}{g_rate:13,.0f}{e_rate / g_rate:7.0f}"
-                  f"{e_steps:14,d}{mean:13.1f}")
+            mean = steps / (args.policies * args.episodes)
+            print(f"{task:16s}{name:>11s}{rate:15,.0f}{array_rate:15,.0f}{g_rate:13,.0f}"
+                  f"{rate / g_rate:7.0f}{steps:14,d}{mean:13.1f}")
 
 
 if __name__ == "__main__":
