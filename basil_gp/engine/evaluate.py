@@ -78,7 +78,8 @@ def evaluate(
         episodes: episodes per policy; default ``len(seeds)`` if given, else 100.
         seed: the seed of episode 0.
         seeds: explicit reset seeds, one per episode (replaces ``seed``).
-        max_batch: most environments stepped at once (the work is split to fit).
+        max_batch: most environments stepped at once (the work is split to fit) by the
+            NumPy kernels and the generic path; the compiled kernels keep one at a time.
         details: return an :class:`Evaluation` with lengths, observation statistics
             and rule counts instead of the returns alone.
         backend: how the native kernels run: ``"auto"`` (compiled where possible),

@@ -40,6 +40,7 @@ from .acrobot import AcrobotKernel
 from .cartpole import CartPoleKernel
 from .compiled import CompiledPolicies
 from .mountain_car import MountainCarKernel
+from .native import Rollout
 from .starts import start_states
 
 try:
@@ -200,6 +201,7 @@ def _rollout(
     task, start, first_obs, n_ep, dims, greater, thresholds, n_preds, n_rules, values,
     max_steps, details, lengths, terminated, state_sum, state_min, state_max, counts, two,
 ):
+    """Every (policy, episode) item in turn, to its end; writes the output arrays."""
     d = first_obs.shape[0]
     s = np.empty(start.shape[0])
     obs = np.empty(d, np.float32)
@@ -243,8 +245,6 @@ def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max
         >>> rollout_jit(CartPoleKernel, c, "CartPole-v1", [0, 1], 500).returns
         array([[41., 51.]])
     """
-    from .native import Rollout
-
     n_pol, n_ep = compiled.n_policies, len(seeds)
     total, d = n_pol * n_ep, kernel_cls.obs_dim
     raw, first_obs = start_states(task_id, seeds)
