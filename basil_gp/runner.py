@@ -19,6 +19,7 @@ import numpy as np
 from . import algorithms
 from .archive import MapElites
 from .config import RunConfig
+from .engine.evaluate import warm_up
 from .errors import BasilError
 from .evaluation import test_seeds
 from .io import write_atomic
@@ -144,6 +145,7 @@ def evolve(
         toolbox.rng.setstate(state["rng"])
         toolbox_elapsed = state.get("elapsed", 0.0)
 
+    warm_up(spec)  # the compiled kernels load once per process, before the clock starts
     started = time.perf_counter()
     latest: dict = {}
 

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import machine  # noqa: E402
 
-from basil_gp import evaluate, make_toolbox, unparse  # noqa: E402
+from basil_gp import unparse  # noqa: E402
 from basil_gp.config import RunConfig  # noqa: E402
 from basil_gp.runner import evolve  # noqa: E402
 
@@ -61,13 +61,7 @@ def run_seed(task: str, seed: int, **settings) -> dict:
 
 
 def run_task(task: str, seeds: int, **settings) -> list[dict]:
-    """:func:`run_seed` for seeds 0 .. ``seeds`` − 1, one progress line each.
-
-    One short evaluation first loads the compiled kernels (Numba's cache; the first run
-    after an install compiles them), a once-per-process cost kept out of every seed's
-    search time alike.
-    """
-    evaluate([make_toolbox(task, seed=0).individual()], task, episodes=1)
+    """:func:`run_seed` for seeds 0 .. ``seeds`` − 1, one progress line each."""
     runs = []
     for seed in range(seeds):
         run = run_seed(task, seed, **settings)

@@ -145,6 +145,19 @@ def evaluate(
     )
 
 
+def warm_up(task: str | TaskSpec) -> None:
+    """Load the compiled kernel ``task`` runs on (compiling it after an install), so that
+    the first timed evaluation does not pay for it; one short episode, nothing if the
+    task has no native kernel.
+
+    Example:
+        >>> warm_up("CartPole-v1")
+    """
+    spec = get_task(task)
+    if native_kernel(spec.id) is not None:
+        evaluate([Policy([], 0)], spec, episodes=1)
+
+
 def _compiled_ready(backend: str) -> bool:
     from .jit import jit_ready  # imports Numba: only once a native task is evaluated
 
