@@ -67,10 +67,10 @@ def evaluate(
     Episode ``i`` starts from Gymnasium's ``reset(seed=seed + i)`` (or ``seeds[i]``), and
     every return equals, exactly, the one a plain ``gymnasium.make`` + ``step`` loop with
     :meth:`Policy.act <basil_gp.Policy.act>` gets. CartPole-v1, MountainCar-v0 and
-    Acrobot-v1 run on native NumPy kernels; any other registered task with a flat Box
-    observation and Discrete actions runs through Gymnasium's vector API. The native
-    kernels run compiled with Numba where it is installed and exact on the machine
-    (:mod:`basil_gp.engine.jit`), as NumPy array code otherwise.
+    Acrobot-v1 run on native kernels, compiled with Numba where it is installed and exact
+    on the machine (:mod:`basil_gp.engine.jit`), as NumPy array code otherwise; any
+    other registered task with a flat Box observation and Discrete actions runs through
+    Gymnasium's vector API.
 
     Args:
         policies: a sequence of policies (or a single one).
