@@ -1,4 +1,6 @@
-"""The batched rollout loop of the native kernels.
+"""The batched rollout loop of the native kernels as NumPy array code (``backend="numpy"``).
+
+(Where Numba runs, :mod:`basil_gp.engine.jit` runs the same kernels compiled instead.)
 
 All policies x episodes are one queue of environments. Up to ``capacity`` of them run
 side by side as whole arrays (one column per environment, one row per state variable).
