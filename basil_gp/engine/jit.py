@@ -62,7 +62,7 @@ def _njit(f):
 
 # ---------------------------------------------------------------------------- CartPole
 @_njit
-def _cartpole_step(s, force, obs, work):
+def _cartpole_step(s, force, obs):
     x, x_dot, theta, theta_dot = s[0], s[1], s[2], s[3]
     cos = math.cos(theta)
     sin = math.sin(theta)
@@ -90,7 +90,7 @@ def _cartpole_step(s, force, obs, work):
 
 # ------------------------------------------------------------------------- MountainCar
 @_njit
-def _mountain_car_step(s, push, obs, work):
+def _mountain_car_step(s, push, obs):
     position, velocity = s[0], s[1]
     velocity = velocity + (push + math.cos(3.0 * position) * -mc.GRAVITY)
     velocity = min(max(velocity, -mc.MAX_SPEED), mc.MAX_SPEED)
@@ -205,7 +205,7 @@ def _rollout(
     d = first_obs.shape[0]
     s = np.empty(start.shape[0])
     obs = np.empty(d, np.float32)
-    work = np.empty((5, 4))  # scratch rows of a step
+    work = np.empty((5, 4))  # scratch rows of an Acrobot step
     for item in range(lengths.shape[0]):
         p, e = item // n_ep, item % n_ep
         s[:] = start[:, e]
@@ -221,9 +221,9 @@ def _rollout(
                 counts[p, r] += 1
             a = values[p, r]
             if task == 0:
-                term = _cartpole_step(s, a, obs, work)
+                term = _cartpole_step(s, a, obs)
             elif task == 1:
-                term = _mountain_car_step(s, a, obs, work)
+                term = _mountain_car_step(s, a, obs)
             else:
                 term = _acrobot_step(s, a, obs, work, two)
             steps += 1
@@ -289,8 +289,9 @@ def _math_sample(x, two, out):
 def jit_ready() -> bool:
     """Whether the compiled kernels can run here and give NumPy's bits.
 
-    Numba must import and its ``sin``, ``cos`` and ``x ** 2`` must equal NumPy's scalar
-    results on the sample :mod:`basil_gp.engine.exact` checks with.
+    Numba must import, and its ``sin``, ``cos`` and ``x ** 2`` must give the bits of
+    Gymnasium's scalar calls (:func:`~basil_gp.engine.exact.exact_math`, itself checked
+    on the machine) on the sample :mod:`basil_gp.engine.exact` checks with.
 
     Example:
         >>> isinstance(jit_ready(), bool)
@@ -298,10 +299,10 @@ def jit_ready() -> bool:
     """
     if numba is None:
         return False
-    from .exact import _sample
+    from .exact import _sample, exact_math
 
-    x = _sample()
+    x, m = _sample(), exact_math()
     out = np.empty((3, x.shape[0]))
     _math_sample(x, TWO, out)
-    expected = [[f(np.float64(v)) for v in x] for f in (np.sin, np.cos, lambda v: v**2)]
-    return bool((out == np.array(expected)).all())
+    pairs = ((0, m.sin), (1, m.cos), (1, m.math_cos), (2, m.pow2))
+    return all(np.array_equal(out[row], f(x, np.empty_like(x))) for row, f in pairs)
