@@ -45,6 +45,7 @@ def basil(
     start_gen: int = 1,
     logbook: tools.Logbook | None = None,
     on_generation: Callable | None = None,
+    improve_every: int | None = None,
 ):
     """Evolve ``population`` into the quality-diversity ``archive`` (Algorithm 1).
 
@@ -88,6 +89,9 @@ def basil(
         logbook: the logbook to extend (a resumed run passes its own).
         on_generation: ``f(gen, population, archive, logbook)`` called at the end of
             every generation with the next population (checkpoints, progress bars).
+        improve_every: every this many generations, ``toolbox.improve(best, gen)`` may
+            return a better policy, which joins the archive (default:
+            ``toolbox.config["improve_every"]`` where the toolbox has one, else off).
 
     Returns:
         ``(archive, logbook)``.
@@ -101,6 +105,8 @@ def basil(
         True
     """
     target = toolbox.target if target is None else target
+    if improve_every is None:
+        improve_every = getattr(toolbox, "config", {}).get("improve_every", 0)
     clash = sorted(set(stats.fields) & set(LOG_FIELDS)) if stats else []
     if clash:
         raise ConfigError(
@@ -118,9 +124,16 @@ def basil(
         # Evaluate the whole population in one batched call, then offer it to the archive.
         nevals = toolbox.evaluate_population(population, gen)
         archive.update(population)
+        better = None
+        if improve_every and gen % improve_every == 0:
+            better = toolbox.improve(archive.best, gen)
+            if better is not None:
+                archive.update([better])
         if halloffame is not None:
             halloffame.update(archive)
         elites = toolbox.select_elites(archive, n_elites)
+        if better is not None and all(e is not better for e in elites):
+            elites = [better, *elites[:-1]]  # bred from, even where its cell kept another
 
         # Early stop on validation episodes, never on the search episodes.
         best = archive.best

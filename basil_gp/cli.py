@@ -259,6 +259,8 @@ _EVOLVE_KEYS = (
     "validation_episodes",
     "confirm",
     "confirm_episodes",
+    "improve",
+    "improve_every",
     "test_episodes",
     "test_elites",
     "checkpoint_every",
@@ -511,6 +513,19 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="E",
         help="episodes of that confirmation (20)",
+    )
+    p.add_argument(
+        "--improve",
+        type=int,
+        metavar="N",
+        help="rounds of advantage-guided edits of the final policy (Acrobot 10; 0: none)",
+    )
+    p.add_argument(
+        "--improve-every",
+        dest="improve_every",
+        type=int,
+        metavar="K",
+        help="every K generations, advantage-guided edits of the best elite (0: none, the default)",
     )
     p.add_argument(
         "--test-episodes",

@@ -42,6 +42,8 @@ class RunConfig:
     validation_episodes: int | None = None
     confirm: int | None = None
     confirm_episodes: int | None = None
+    improve: int | None = None
+    improve_every: int | None = None
     test_episodes: int = 1000
     test_elites: int | None = None
     checkpoint_every: int = 10
@@ -65,6 +67,7 @@ class RunConfig:
             "validation_episodes": self.validation_episodes,
             "confirm": self.confirm,
             "confirm_episodes": self.confirm_episodes,
+            "improve_every": self.improve_every,
         }
 
     def to_dict(self) -> dict:
@@ -91,6 +94,12 @@ class RunConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{key} must be a whole number >= 1, got {value!r}")
+        for key in ("improve", "improve_every"):
+            value = getattr(self, key)
+            if value is not None and (
+                isinstance(value, bool) or not isinstance(value, int) or value < 0
+            ):
+                raise ConfigError(f"{key} must be a whole number >= 0, got {value!r}")
         if self.confirm is not None and (
             isinstance(self.confirm, bool) or not isinstance(self.confirm, int) or self.confirm < 0
         ):

@@ -57,6 +57,21 @@ def confirm_seeds(seed: int, generation: int, episodes: int, exclude=()) -> np.n
         drawn[clash] = rng.integers(SEARCH_SEED_LIMIT, size=int(clash.sum()))
 
 
+def improve_seeds(seed: int, round_: int, branch: int, verify: int, *, key: int = 0):
+    """Reset seeds of round ``round_`` of :func:`basil_gp.improve.improve` (called with
+    ``key``): ``branch`` episodes to branch on and ``verify`` others to check proposals
+    on (below 500,000).
+
+    Example:
+        >>> b, v = improve_seeds(0, 0, 100, 500)
+        >>> len(b), len(v), bool(set(b) & set(v)), bool((v < 500_000).all())
+        (100, 500, False, True)
+    """
+    rng = np.random.default_rng([int(seed), int(key), int(round_), 0x1A9B])
+    drawn = rng.choice(SEARCH_SEED_LIMIT, size=branch + verify, replace=False)
+    return drawn[:branch], drawn[branch:]
+
+
 def validation_seeds(episodes: int) -> np.ndarray:
     """Seeds of the validation episodes: 500,000 + i.
 

@@ -11,7 +11,7 @@ import json
 import pickle
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,7 @@ from .config import RunConfig
 from .engine.evaluate import warm_up
 from .errors import BasilError
 from .evaluation import test_seeds
+from .improve import improve
 from .io import write_atomic
 from .language import unparse
 from .parallel import chunk_size_for, n_workers
@@ -68,6 +69,7 @@ class RunResult:
     wall_time: float
     out: Path
     config: RunConfig
+    edits: list = field(default_factory=list)
 
     @property
     def test_mean(self) -> float:
@@ -192,32 +194,49 @@ def evolve(
         if "state" in latest:  # the last complete generation
             write_atomic(out / CHECKPOINT, latest["state"])
         raise
-    search_time = toolbox_elapsed + time.perf_counter() - started
     generations = logbook[-1]["gen"] if len(logbook) else 0
     final_population = latest.get("population", population)
     write_atomic(
         out / CHECKPOINT,
-        pickle.dumps(
-            {
-                **snapshot(generations, final_population, archive, logbook, True),
-                "elapsed": search_time,
-            }
-        ),
+        pickle.dumps(snapshot(generations, final_population, archive, logbook, True)),
     )
 
     chosen = algorithms.select_final(archive, toolbox)
+    chosen, edits = _improve(chosen, toolbox, config, spec)
+    search_time = toolbox_elapsed + time.perf_counter() - started
     best = simplify(chosen)  # the same action on every state, fewer predicates
     best.validation, best.mean_return = chosen.validation, chosen.mean_return
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
     best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
     _test_elites(archive, toolbox, seeds, _test_elites_limit(config, spec))
-    result = RunResult(best, test_returns, archive, logbook, generations, search_time, out, config)
+    result = RunResult(
+        best, test_returns, archive, logbook, generations, search_time, out, config, edits
+    )
     write_artefacts(result)
     return result
 
 
 DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 40}
+# Rounds of advantage-guided edits of the final policy (basil_gp.improve), where they pay
+DEFAULT_IMPROVE = {"Acrobot-v1": 10}
+
+
+def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:
+    """The chosen policy after advantage-guided edits, kept only if its validation
+    fitness is at least the chosen one's; and the edits' log."""
+    rounds = config.improve if config.improve is not None else DEFAULT_IMPROVE.get(spec.id, 0)
+    if not rounds:
+        return chosen, []
+    improved, log = improve(chosen, toolbox, rounds)
+    if not any(r["accepted"] for r in log):
+        return chosen, log
+    improved.validation = float(toolbox.validate([improved])[0])
+    lam = toolbox.evaluator.lam
+    kept = improved.validation - lam * improved.complexity
+    if kept < chosen.validation - lam * chosen.complexity:
+        return chosen, log
+    return improved, log
 
 
 def _default_patience(spec) -> int | None:

@@ -52,6 +52,7 @@ BASE_DEFAULTS = dict(
     chunk_size=0,
     max_batch=None,
     target=None,
+    improve_every=0,
 )
 
 
@@ -93,9 +94,10 @@ def make_toolbox(
     Registered: ``individual``, ``population``, ``evaluate`` (one individual, DEAP style,
     on fixed search episodes), ``evaluate_population`` (the whole population in one
     batched call, on generation ``g``'s fresh episodes), ``validate``, ``mate``,
-    ``mutate``, ``select``, ``select_elites``, ``map`` and ``archive`` (a new
-    :class:`MapElites` for the task). Also set: ``rng`` (the one ``random.Random`` every
-    operator draws from), ``space``, ``spec``, ``config`` and ``target``.
+    ``mutate``, ``select``, ``select_elites``, ``improve`` (advantage-guided edits of one
+    policy), ``map`` and ``archive`` (a new :class:`MapElites` for the task). Also set:
+    ``rng`` (the one ``random.Random`` every operator draws from), ``space``, ``spec``,
+    ``config`` and ``target``.
 
     Args:
         task: a Gymnasium id or a :class:`TaskSpec`.
@@ -106,6 +108,8 @@ def make_toolbox(
             ``confirm=k, confirm_episodes=e``: every generation, the ``k`` fittest
             policies (newcomers and elites alike) are evaluated on ``e`` more episodes
             before they meet the archive (for noisy tasks; 0 turns it off).
+            ``improve_every=k``: every ``k`` generations the best elite gets a round of
+            advantage-guided edits (:mod:`basil_gp.improve`; 0 turns it off).
 
     Example:
         >>> tb = make_toolbox("CartPole-v1", seed=0)
@@ -176,6 +180,7 @@ def make_toolbox(
         seed=seed,
     )
     tb.register("seed_population", _seed_population, toolbox=tb)
+    tb.register("improve", _improve_one, toolbox=tb)
     return tb
 
 
@@ -199,6 +204,7 @@ def _check_config(cfg: dict) -> None:
     for key in ("n_rules", "init_rules", "max_batch"):
         positive_int(key)
     positive_int("chunk_size", 0)
+    positive_int("improve_every", 0)
     positive_int("confirm", 0)
     positive_int("confirm_episodes")
     if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
@@ -269,6 +275,16 @@ def _evaluate_generation(population: Sequence[Policy], generation: int, *, toolb
     ranked = sorted(population, key=lambda p: p.fitness.values[0], reverse=True)
     extra = confirm_seeds(toolbox.seed, generation, cfg["confirm_episodes"], exclude=seeds)
     return n + toolbox.evaluator(ranked[: cfg["confirm"]], extra, map=toolbox.map)
+
+
+def _improve_one(policy: Policy, generation: int, *, toolbox, rounds: int = 1):
+    """``rounds`` rounds of advantage-guided edits of ``policy`` on generation
+    ``generation``'s own episodes (:func:`basil_gp.improve.improve`); the better policy,
+    or ``None`` if no edit was kept."""
+    from .improve import improve
+
+    better, log = improve(policy, toolbox, rounds, patience=rounds, key=generation)
+    return better if any(r["accepted"] for r in log) else None
 
 
 def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = None) -> np.ndarray:

@@ -8,6 +8,14 @@ Example:
 """
 
 from .compiled import CompiledPolicies, PolicyBatch, compile_policies
-from .evaluate import Evaluation, evaluate
+from .evaluate import BranchValues, Evaluation, branch_values, evaluate
 
-__all__ = ["CompiledPolicies", "Evaluation", "PolicyBatch", "compile_policies", "evaluate"]
+__all__ = [
+    "BranchValues",
+    "CompiledPolicies",
+    "Evaluation",
+    "PolicyBatch",
+    "branch_values",
+    "compile_policies",
+    "evaluate",
+]

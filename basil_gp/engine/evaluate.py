@@ -145,6 +145,72 @@ def evaluate(
     )
 
 
+@dataclass(frozen=True)
+class BranchValues:
+    """What :func:`branch_values` returns: the states one policy visits, and the return
+    its episode would have had with each action taken there.
+
+    Attributes:
+        obs: ``[N, D]`` the observation at each branch point (as Gymnasium returns it).
+        returns: ``[N, A]`` the episode's whole return had the policy taken action ``a``
+            at that point and followed its rules after; the policy's own action scores
+            the episode's actual return.
+        episode: ``[N]`` which episode (index into the seeds) each point is from.
+        step: ``[N]`` the step of the episode each point is at.
+        episodes: how many episodes were run.
+        stride: the steps between branch points.
+    """
+
+    obs: np.ndarray
+    returns: np.ndarray
+    episode: np.ndarray
+    step: np.ndarray
+    episodes: int
+    stride: int = 1
+
+
+def branch_values(
+    policy: Policy, task: str | TaskSpec, seeds: Sequence[int], *, stride: int = 1
+) -> BranchValues:
+    """Run ``policy`` on each seed's episode; every ``stride``-th step, branch: take each
+    action once there and follow the policy to the end.
+
+    The tasks with a native kernel are deterministic once reset, so each branch's return
+    is exact: ``returns[n, a] - returns[n, policy's action]`` is the advantage of ``a``
+    at state ``n``. Needs Numba and a task with a native kernel (CartPole-v1,
+    MountainCar-v0, Acrobot-v1).
+
+    Example:
+        >>> from basil_gp import parse
+        >>> p = parse("if s[2] > 0 then 1 else 0")
+        >>> b = branch_values(p, "CartPole-v1", [0])
+        >>> own = b.returns[np.arange(len(b.obs)), [p.act(o) for o in b.obs]]
+        >>> b.returns.shape, set(own.tolist())  # 41 steps, each the episode's 41 on its own
+        ((41, 2), {41.0})
+        >>> b.returns[0].tolist()  # pushing right at the start would have lasted 47
+        [41.0, 47.0]
+    """
+    spec = get_task(task)
+    check_policy_fits(policy, spec)
+    if operator.index(stride) < 1:
+        raise ValueError(f"stride must be a positive int, got {stride!r}")
+    kernel = native_kernel(spec.id)
+    if kernel is None or (spec.obs_dim, spec.n_actions) != (kernel.obs_dim, kernel.n_actions):
+        raise TaskError(
+            f"branch values need a task with a native kernel (CartPole-v1, MountainCar-v0, "
+            f"Acrobot-v1); {spec.id} has none"
+        )
+    from .jit import branch_values_jit, numba
+
+    if numba is None:  # pragma: no cover - numba is a dependency
+        raise BasilError("branch values need Numba; install it with: pip install numba")
+    seeds = [operator.index(s) for s in seeds]
+    obs, returns, episode, step = branch_values_jit(
+        kernel, compile_policies([policy]), spec.id, seeds, _time_limit(spec), stride
+    )
+    return BranchValues(obs, returns, episode, step, len(seeds), stride)
+
+
 def warm_up(task: str | TaskSpec) -> None:
     """Load the compiled kernel ``task`` runs on (compiling it after an install), so that
     the first timed evaluation does not pay for it; one short episode, nothing if the

@@ -278,6 +278,106 @@ def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max
 
 
 @_njit
+def _step(task, s, a, obs, work, two):
+    if task == 0:
+        return _cartpole_step(s, a, obs)
+    if task == 1:
+        return _mountain_car_step(s, a, obs)
+    return _acrobot_step(s, a, obs, work, two)
+
+
+@_njit
+def _branch_values(
+    task, start, first_obs, dims, greater, thresholds, n_preds, n_rules, values, chosen,
+    actions, max_steps, stride, rows_obs, rows_ep, rows_t, branch_len, branch_term, two,
+):
+    """Policy 0 on every episode; at every ``stride``-th step, each other action in turn,
+    then the policy to the end (a branch); the policy's own action scores the episode's
+    end. Writes one row per branch point; returns the number of rows."""
+    d, n_act = first_obs.shape[0], actions.shape[0]
+    s = np.empty(start.shape[0])
+    b = np.empty(start.shape[0])
+    obs = np.empty(d, np.float32)
+    bobs = np.empty(d, np.float32)
+    work = np.empty((5, 4))
+    own = np.empty(rows_t.shape[0], np.int64)
+    row = 0
+    for e in range(start.shape[1]):
+        s[:] = start[:, e]
+        obs[:] = first_obs[:, e]
+        steps, term, first_row = 0, False, row
+        while steps < max_steps and not term:
+            r = _decide(0, obs, dims, greater, thresholds, n_preds, n_rules)
+            if steps % stride == 0:
+                rows_obs[row, :] = obs
+                rows_ep[row], rows_t[row], own[row] = e, steps, chosen[0, r]
+                for j in range(n_act):
+                    if j == own[row]:
+                        continue
+                    b[:] = s
+                    bobs[:] = obs
+                    bterm = _step(task, b, actions[j], bobs, work, two)
+                    n = steps + 1
+                    while n < max_steps and not bterm:
+                        br = _decide(0, bobs, dims, greater, thresholds, n_preds, n_rules)
+                        bterm = _step(task, b, values[0, br], bobs, work, two)
+                        n += 1
+                    branch_len[row, j], branch_term[row, j] = n, bterm
+                row += 1
+            term = _step(task, s, values[0, r], obs, work, two)
+            steps += 1
+        for i in range(first_row, row):
+            branch_len[i, own[i]], branch_term[i, own[i]] = steps, term
+    return row
+
+
+def branch_values_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds,
+                      max_steps: int, stride: int = 1):
+    """The return of every action at the states one policy visits (exact: the tasks are
+    deterministic once reset).
+
+    Runs ``compiled``'s only policy on each seed's episode; at every ``stride``-th step
+    it tries each action once and follows the policy to the episode's end.
+
+    Returns:
+        ``(obs [N, D] float32, returns [N, A], episode [N], step [N])``: the observation at
+        each branch point and the episode's whole return had the policy taken action
+        ``a`` there (so ``returns[n, a] - returns[n, b]`` is the advantage of ``a``).
+
+    Example:
+        >>> from basil_gp.policy import Policy, Predicate, Rule
+        >>> from basil_gp.engine.compiled import compile_policies
+        >>> c = compile_policies([Policy([Rule((Predicate(2, ">", 0.0),), 1)], 0)])
+        >>> obs, q, ep, t = branch_values_jit(CartPoleKernel, c, "CartPole-v1", [0], 500)
+        >>> obs.shape, q.shape, q[0].tolist()  # it pushed left first and lasted 41 steps
+        ((41, 4), (41, 2), [41.0, 47.0])
+    """
+    if compiled.n_policies != 1:
+        raise ValueError(f"branch values take one policy, got {compiled.n_policies}")
+    raw, first_obs = start_states(task_id, seeds)
+    start = np.ascontiguousarray(kernel_cls.load(raw))
+    actions = kernel_cls.action_values().astype(np.float64)
+    values = actions[compiled.action_table()]
+    cap = len(seeds) * (-(-max_steps // stride))
+    d, n_act = kernel_cls.obs_dim, len(actions)
+    rows_obs = np.empty((cap, d), np.float32)
+    rows_ep, rows_t = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    branch_len, branch_term = np.empty((cap, n_act), np.int64), np.empty((cap, n_act), bool)
+    n = 0
+    if len(seeds):
+        n = _branch_values(
+            TASK_CODES[kernel_cls], start, np.ascontiguousarray(first_obs, np.float32),
+            compiled.dims, compiled.is_greater, compiled.thresholds,
+            compiled.predicate_mask.sum(axis=2).astype(np.intp),
+            compiled.n_rules.astype(np.intp), values, compiled.action_table().astype(np.intp),
+            actions, max_steps, stride,
+            rows_obs, rows_ep, rows_t, branch_len, branch_term, TWO,
+        )
+    q = kernel_cls.returns(branch_len[:n], branch_term[:n])
+    return rows_obs[:n], q, rows_ep[:n], rows_t[:n]
+
+
+@_njit
 def _math_sample(x, two, out):
     for i in range(x.shape[0]):
         out[0, i] = math.sin(x[i])

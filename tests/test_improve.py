@@ -1,0 +1,126 @@
+"""Branch values against Gymnasium itself, and the advantage-guided edits built on them."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from basil_gp import ConfigError, TaskError, evaluate, make_toolbox, parse
+from basil_gp.config import RunConfig
+from basil_gp.engine import branch_values
+from basil_gp.improve import _Scorer, improve, propose
+
+POLICIES = {
+    "CartPole-v1": "if s[2] > 0.0 then 1\nelif s[3] > 0.5 then 1\nelse 0",
+    "MountainCar-v0": "if s[1] > 0.0 then 2 else 0",
+    "Acrobot-v1": "if s[4] < -1.0 then 2\nelif s[4] > 1.0 then 0\nelif s[5] < 0.0 then 0\nelse 2",
+}
+
+
+def _gym_branch(task: str, policy, seed: int, step: int, action: int) -> float:
+    """The return of ``policy`` on ``reset(seed)`` with ``action`` forced at ``step``."""
+    env = gym.make(task)
+    obs, _ = env.reset(seed=seed)
+    total, t, done = 0.0, 0, False
+    while not done:
+        a = action if t == step else policy.act(obs)
+        obs, reward, terminated, truncated, _ = env.step(a)
+        total += float(reward)
+        done = terminated or truncated
+        t += 1
+    return total
+
+
+@pytest.mark.parametrize("task", sorted(POLICIES))
+def test_branch_values_are_gymnasiums_returns(task):
+    policy = parse(POLICIES[task])
+    seeds = [3, 4]
+    data = branch_values(policy, task, seeds, stride=7)
+    returns = evaluate(policy, task, seeds=seeds)[0]
+    own = np.array([policy.act(o) for o in data.obs])
+    assert np.array_equal(data.returns[np.arange(len(own)), own], returns[data.episode])
+    assert (data.step % 7 == 0).all() and data.episodes == 2
+    rng = np.random.default_rng(0)
+    for n in rng.choice(len(own), size=3, replace=False):
+        other = (own[n] + 1) % data.returns.shape[1]
+        expected = _gym_branch(task, policy, seeds[data.episode[n]], data.step[n], other)
+        assert data.returns[n, other] == expected
+
+
+gym.register(
+    "BasilTestShortCartPole-v0",
+    entry_point="gymnasium.envs.classic_control.cartpole:CartPoleEnv",
+    max_episode_steps=50,
+    kwargs={"sutton_barto_reward": False},
+)
+
+
+def test_branch_values_need_a_native_kernel():
+    with pytest.raises(TaskError, match="native kernel"):
+        branch_values(parse("if s[0] > 0 then 1 else 0"), "BasilTestShortCartPole-v0", [0])
+
+
+def _actions(policy, obs) -> np.ndarray:
+    return np.array([policy.act(o) for o in obs])
+
+
+@pytest.mark.parametrize("task", ["CartPole-v1", "Acrobot-v1"])
+def test_predicted_gain_is_the_sum_of_advantages(task):
+    """With no caution (z = 0), an edit's predicted gain is exactly its summed advantages
+    over the recorded states, per episode, less λ per added predicate, whatever the move."""
+    tb = make_toolbox(task, seed=0, max_rules=4)
+    policy = parse(POLICIES[task], task=task)
+    data = branch_values(policy, task, range(30))
+    lam = 0.25
+    found = list(_Scorer(policy, data, tb.space, lam, z=0.0).proposals(k=5))
+    assert {p.move for p in found} == {"replace", "insert", "remove", "split", "fallback"}
+    rows = np.arange(len(data.obs))
+    old = data.returns[rows, _actions(policy, data.obs)]
+    for proposal in found:
+        new = data.returns[rows, _actions(proposal.policy, data.obs)]
+        added = proposal.policy.complexity - policy.complexity
+        expected = (new - old).sum() / data.episodes - lam * added
+        assert proposal.gain == pytest.approx(expected, abs=1e-3)
+    best = propose(policy, data, tb.space, lam, k=5, z=0.0)
+    assert [p.gain for p in best] == sorted((p.gain for p in found if p.gain > 0), reverse=True)[:5]
+    assert all(tb.space.admits(p.policy) for p in best)
+
+
+def test_proposals_keep_an_exact_rule_count():
+    tb = make_toolbox("Acrobot-v1", seed=0, n_rules=3)
+    policy = parse(POLICIES["Acrobot-v1"])
+    found = propose(policy, branch_values(policy, "Acrobot-v1", range(20)), tb.space, 0.25,
+                    k=30, z=0.0)
+    assert found and all(len(p.policy) == 3 for p in found)
+    assert {p.move for p in found} <= {"replace", "fallback"}
+
+
+def test_split_is_proposed_where_single_edits_lose():
+    """From the dead-zone policy, narrowing its first rule alone loses; splitting it into
+    two narrowed copies gains (bench/acrobot_best.basil has that shape)."""
+    tb = make_toolbox("Acrobot-v1", seed=0)
+    policy = parse(POLICIES["Acrobot-v1"])
+    found = propose(policy, branch_values(policy, "Acrobot-v1", range(300)), tb.space, 0.25,
+                    k=400, z=0.0)
+    splits = [p for p in found if p.move == "split"]
+    assert splits and all(len(p.policy) == len(policy) + 1 for p in splits)
+
+
+def test_improve_is_reproducible_and_improves():
+    tb = make_toolbox("CartPole-v1", seed=3)
+    start = parse("if s[2] > 0 then 1 else 0")
+    first, log = improve(start, tb, rounds=3)
+    again, _ = improve(start, make_toolbox("CartPole-v1", seed=3), rounds=3)
+    assert first.key() == again.key()
+    assert log[0]["accepted"] and log[0]["gain"] > 0
+    assert tb.space.admits(first)
+    seeds = range(2_000_000, 2_000_200)
+    assert evaluate(first, "CartPole-v1", seeds=seeds).mean() > evaluate(
+        start, "CartPole-v1", seeds=seeds
+    ).mean()
+
+
+def test_improve_setting_is_checked():
+    with pytest.raises(ConfigError, match="improve must be a whole number >= 0"):
+        RunConfig(env="Acrobot-v1", improve=-1).check()
