@@ -518,7 +518,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--improve",
         type=int,
         metavar="N",
-        help="rounds of advantage-guided edits of the final policy (Acrobot 10; 0: none)",
+        help="rounds of advantage-guided edits of the final policy (Acrobot 8; 0: none)",
     )
     p.add_argument(
         "--improve-every",

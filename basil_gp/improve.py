@@ -39,7 +39,7 @@ CAUTION = 1.0
 SIGNIFICANCE = 1.5
 LEADS = 24  # best single conditions a pair of predicates starts from
 SHORTLIST = 4  # pairs re-ranked by their standard error, per proposal wanted
-PATIENCE = 5
+PATIENCE = 4
 
 
 @dataclass(frozen=True)

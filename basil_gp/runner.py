@@ -194,16 +194,23 @@ def evolve(
         if "state" in latest:  # the last complete generation
             write_atomic(out / CHECKPOINT, latest["state"])
         raise
+    search_time = toolbox_elapsed + time.perf_counter() - started
     generations = logbook[-1]["gen"] if len(logbook) else 0
     final_population = latest.get("population", population)
     write_atomic(
         out / CHECKPOINT,
-        pickle.dumps(snapshot(generations, final_population, archive, logbook, True)),
+        pickle.dumps(
+            {
+                **snapshot(generations, final_population, archive, logbook, True),
+                "elapsed": search_time,
+            }
+        ),
     )
 
     chosen = algorithms.select_final(archive, toolbox)
+    edits_started = time.perf_counter()
     chosen, edits = _improve(chosen, toolbox, config, spec)
-    search_time = toolbox_elapsed + time.perf_counter() - started
+    search_time += time.perf_counter() - edits_started  # the edits are search, too
     best = simplify(chosen)  # the same action on every state, fewer predicates
     best.validation, best.mean_return = chosen.validation, chosen.mean_return
     seeds = test_seeds(config.test_episodes)
@@ -219,7 +226,7 @@ def evolve(
 
 DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 40}
 # Rounds of advantage-guided edits of the final policy (basil_gp.improve), where they pay
-DEFAULT_IMPROVE = {"Acrobot-v1": 10}
+DEFAULT_IMPROVE = {"Acrobot-v1": 8}
 
 
 def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:
@@ -228,7 +235,7 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     rounds = config.improve if config.improve is not None else DEFAULT_IMPROVE.get(spec.id, 0)
     if not rounds:
         return chosen, []
-    improved, log = improve(chosen, toolbox, rounds)
+    improved, log = improve(simplify(chosen), toolbox, rounds)  # dead rules freed first
     if not any(r["accepted"] for r in log):
         return chosen, log
     improved.validation = float(toolbox.validate([improved])[0])
@@ -410,6 +417,14 @@ def summary_lines(result: RunResult) -> list[str]:
     ]
 
 
+def _edits_line(edits: list[dict]) -> str:
+    if not edits:
+        return "none"
+    kept = [e["move"] for e in edits if e["accepted"]]
+    moves = f" ({', '.join(kept)})" if kept else ""
+    return f"{len(kept)} kept in {_plural(len(edits), 'round')}{moves}"
+
+
 def _plural(n: int, word: str) -> str:
     return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
@@ -445,6 +460,7 @@ def report_markdown(result: RunResult) -> str:
 | validation return | {getattr(best, "validation", float("nan")):.2f} |
 | rules / predicates | {best.n_rules} / {best.complexity} |
 | generations | {result.generations} |
+| advantage-guided edits | {_edits_line(result.edits)} |
 | search wall time | {result.wall_time:.1f} s |
 | archive | {len(result.archive)} elites, coverage {result.archive.stats().coverage:.0%} |
 | reward threshold | {spec.reward_threshold} |
