@@ -70,6 +70,7 @@ class RunResult:
     out: Path
     config: RunConfig
     edits: list = field(default_factory=list)
+    cpu_time: float | None = None
 
     @property
     def test_mean(self) -> float:
@@ -139,16 +140,17 @@ def evolve(
     if state is None:
         population = _initial_population(config, toolbox)
         archive, logbook, start = toolbox.archive(), None, 1
-        toolbox_elapsed = 0.0
+        toolbox_elapsed = toolbox_cpu = 0.0
     else:
         population, archive, logbook = state["population"], state["archive"], state["logbook"]
         # a finished run has nothing left to do
         start = config.generations + 1 if state.get("finished") else state["generation"] + 1
         toolbox.rng.setstate(state["rng"])
         toolbox_elapsed = state.get("elapsed", 0.0)
+        toolbox_cpu = state.get("cpu", 0.0)
 
     warm_up(spec)  # the compiled kernels load once per process, before the clock starts
-    started = time.perf_counter()
+    started, cpu_started = time.perf_counter(), time.process_time()
     latest: dict = {}
 
     def snapshot(gen, population, archive, logbook, finished=False) -> dict:
@@ -162,6 +164,7 @@ def evolve(
             "logbook": logbook,
             "rng": toolbox.rng.getstate(),
             "elapsed": toolbox_elapsed + time.perf_counter() - started,
+            "cpu": toolbox_cpu + time.process_time() - cpu_started,
             "finished": finished,
         }
 
@@ -195,6 +198,7 @@ def evolve(
             write_atomic(out / CHECKPOINT, latest["state"])
         raise
     search_time = toolbox_elapsed + time.perf_counter() - started
+    search_cpu = toolbox_cpu + time.process_time() - cpu_started
     generations = logbook[-1]["gen"] if len(logbook) else 0
     final_population = latest.get("population", population)
     write_atomic(
@@ -203,14 +207,16 @@ def evolve(
             {
                 **snapshot(generations, final_population, archive, logbook, True),
                 "elapsed": search_time,
+                "cpu": search_cpu,
             }
         ),
     )
 
     chosen = algorithms.select_final(archive, toolbox)
-    edits_started = time.perf_counter()
+    edits_started, edits_cpu = time.perf_counter(), time.process_time()
     chosen, edits = _improve(chosen, toolbox, config, spec)
     search_time += time.perf_counter() - edits_started  # the edits are search, too
+    search_cpu += time.process_time() - edits_cpu
     best = simplify(chosen)  # the same action on every state, fewer predicates
     best.validation, best.mean_return = chosen.validation, chosen.mean_return
     seeds = test_seeds(config.test_episodes)
@@ -218,7 +224,8 @@ def evolve(
     best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
     _test_elites(archive, toolbox, seeds, _test_elites_limit(config, spec))
     result = RunResult(
-        best, test_returns, archive, logbook, generations, search_time, out, config, edits
+        best, test_returns, archive, logbook, generations, search_time, out, config, edits,
+        search_cpu,
     )
     write_artefacts(result)
     return result

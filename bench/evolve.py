@@ -17,7 +17,6 @@ import os
 import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -37,16 +36,10 @@ TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 def run_seed(task: str, seed: int, **settings) -> dict:
     """``basil evolve TASK --seed SEED`` (plus any RunConfig ``settings``), as plain data:
     the best policy's held-out test mean and std, rules, predicates, text, generations,
-    search wall time and search CPU time (to the end of the last generation)."""
-    start = time.process_time()
-    last = [start]
-
-    def progress(gen, record, archive):
-        last[0] = time.process_time()
-
+    search wall time and search CPU time (the generations and the final edits)."""
     with tempfile.TemporaryDirectory() as tmp:
         config = RunConfig(env=task, seed=seed, **settings)
-        result = evolve(config, Path(tmp) / "run", progress=progress)
+        result = evolve(config, Path(tmp) / "run")
     return {
         "seed": seed,
         "test_mean": result.test_mean,
@@ -56,7 +49,7 @@ def run_seed(task: str, seed: int, **settings) -> dict:
         "predicates": result.best.complexity,
         "generations": result.generations,
         "wall_time": result.wall_time,
-        "cpu_time": last[0] - start,
+        "cpu_time": result.cpu_time,
         "policy": unparse(result.best, task, names=True),
     }
 

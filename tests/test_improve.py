@@ -124,3 +124,38 @@ def test_improve_is_reproducible_and_improves():
 def test_improve_setting_is_checked():
     with pytest.raises(ConfigError, match="improve must be a whole number >= 0"):
         RunConfig(env="Acrobot-v1", improve=-1).check()
+
+
+def test_basil_breeds_from_what_improve_returns():
+    """``improve_every``: the algorithm asks ``toolbox.improve`` for a better best elite,
+    offers it to the archive and breeds from it."""
+    from basil_gp import algorithms
+
+    tb = make_toolbox("CartPole-v1", seed=0)
+    asked = []
+    better = parse("if s[3] > 0.0 then 1 else 0")
+    better.fitness.values, better.mean_return, better.n_episodes = (499.0,), 500.0, 5
+
+    def fake_improve(policy, generation):
+        asked.append(generation)
+        return tb.clone(better) if generation == 2 else None
+
+    tb.register("improve", fake_improve)
+    archive, _ = algorithms.basil(tb.population(n=20), tb, tb.archive(), ngen=4, cxpb=0.5,
+                                  mutpb=0.9, n_elites=5, verbose=False, target=1e9,
+                                  improve_every=2)
+    assert asked == [2, 4]
+    assert any(e.key() == better.key() for e in archive)
+
+
+def test_evolve_applies_the_edits_and_reports_them(tmp_path):
+    from basil_gp.runner import evolve
+
+    settings = dict(env="Acrobot-v1", population=20, generations=2, episodes=2,
+                    validation_episodes=50, test_episodes=20, patience=None)
+    result = evolve(RunConfig(**settings, improve=1), tmp_path / "on")
+    assert len(result.edits) == 1 and set(result.edits[0]) >= {"move", "gain", "accepted"}
+    assert "| advantage-guided edits | " in (tmp_path / "on" / "report.md").read_text()
+    off = evolve(RunConfig(**settings, improve=0), tmp_path / "off")
+    assert off.edits == []
+    assert "| advantage-guided edits | none |" in (tmp_path / "off" / "report.md").read_text()
