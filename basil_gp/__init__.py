@@ -2,7 +2,7 @@
 
 __version__ = "0.1.0"
 
-from . import algorithms, export, plots
+from . import algorithms, export, improve, plots
 from .archive import AddStatus, ArchiveStats, MapElites
 from .engine import Evaluation, evaluate
 from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
@@ -32,6 +32,7 @@ __all__ = [
     "MapElites",
     "algorithms",
     "export",
+    "improve",
     "plots",
     "test_seeds",
     "validation_seeds",
