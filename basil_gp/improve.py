@@ -15,8 +15,17 @@ those states. That scores every edit of a kind at once, as a few array products:
   ``R and p2``), which single edits reach only through a worse policy;
 - change the **fallback** action.
 
-The best few proposals, by predicted gain in fitness, are run on fresh episodes beside
-the policy itself, and the fittest of them is taken if it beats the policy there.
+Each is ranked by its predicted gain in fitness less a standard error over episodes. The
+best race the policy itself on fresh episodes, paired episode by episode, and one
+replaces it only if its gain there is clearly above zero (:func:`improve`).
+
+Example:
+    >>> import basil_gp as bg
+    >>> tb = bg.make_toolbox("CartPole-v1", seed=0)
+    >>> start = bg.parse("if s[2] > 0 then 1 else 0")
+    >>> better, log = bg.improve.improve(start, tb, rounds=1)
+    >>> log[0]["accepted"], log[0]["move"], better.mean_return > 2 * 42
+    (True, 'replace', True)
 """
 
 from __future__ import annotations
@@ -281,11 +290,12 @@ def improve(
     """Advantage-guided local search from ``policy``: at most ``rounds`` rounds.
 
     Each round records :func:`~basil_gp.engine.branch_values` on ``episodes`` fresh
-    episodes, scores every edit (:func:`propose`), and runs the best ``proposals`` beside
-    the policy in a race on fresh episodes. A proposal replaces the policy only
-    if its gain in fitness there, paired episode by episode, is above ``significance``
-    standard errors; of those, the one with the highest lower bound. The
-    search stops after ``patience`` rounds in a row that keep the policy. Episodes come
+    episodes, scores every edit (:func:`propose`), and races the best ``proposals``
+    against the policy on fresh episodes, paired episode by episode: all run ``RACE[0]``
+    episodes, the best quarter go on to ``RACE[1]``, and so on. A finalist replaces the
+    policy only if its gain in fitness, less ``significance`` standard errors, is above
+    zero; of those, the one with the highest such bound. The search stops after
+    ``patience`` rounds in a row that keep the policy. Episodes come
     from :func:`~basil_gp.evaluation.improve_seeds`: below 500,000, so never validation
     or test episodes.
 
@@ -302,9 +312,9 @@ def improve(
 
     Returns:
         ``(policy, log)``: the improved policy (its fitness from the check that kept it)
-        and one record per round: ``round``, ``move`` and ``predicted`` gain of the best
-        proposal, ``gain`` (the lower bound, mean − z · se, of the kept proposal's
-        paired gain on the check episodes; 0 if none) and ``accepted``.
+        and one record per round: ``round``, ``move`` and ``predicted`` gain of the kept
+        proposal (else of the best predicted one), ``gain`` (the kept proposal's lower
+        bound, mean − significance · se of its paired gain; 0 if none) and ``accepted``.
 
     Example:
         >>> from basil_gp import make_toolbox, parse
