@@ -111,7 +111,7 @@ def test_evolve_writes_every_artefact_and_show_reads_them(tmp_path):
 def test_resume_after_sigkill_gives_the_uninterrupted_archive(tmp_path):
     args = ["--population", "60", "--generations", "14", "--episodes", "4",
             "--test-episodes", "20", "--validation-episodes", "20", "--target", "1e9",
-            "--checkpoint-every", "2", "--quiet", "--seed", "5"]
+            "--checkpoint-every", "2", "--quiet", "--seed", "5", "--improve", "2"]
     full = tmp_path / "full"
     assert basil("evolve", "Acrobot-v1", "--out", full, *args).returncode == 0
     cut = tmp_path / "cut"
@@ -134,6 +134,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_archive(tmp_path):
     a = json.loads((full / "archive.json").read_text())
     b = json.loads((cut / "archive.json").read_text())
     assert a["elites"] == b["elites"]
+    assert (full / "best.basil").read_text() == (cut / "best.basil").read_text()  # edits too
 
 
 @pytest.mark.parametrize(
