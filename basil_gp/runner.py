@@ -20,7 +20,8 @@ from . import algorithms
 from .archive import MapElites
 from .config import RunConfig
 from .engine.evaluate import warm_up
-from .errors import BasilError
+from .engine.native import native_kernel
+from .errors import BasilError, ConfigError
 from .evaluation import test_seeds
 from .improve import improve
 from .io import write_atomic
@@ -133,6 +134,7 @@ def evolve(
         state = None
     config.check()
     spec = get_task(config.env)
+    _check_improve(config, spec)
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
     toolbox = make_toolbox(
         spec, seed=config.seed, map=map, chunk_size=chunk_size, **config.toolbox_settings()
@@ -234,6 +236,18 @@ def evolve(
 DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 40}
 # Rounds of advantage-guided edits of the final policy (basil_gp.improve), where they pay
 DEFAULT_IMPROVE = {"Acrobot-v1": 8}
+
+
+def _check_improve(config: RunConfig, spec) -> None:
+    """Refuse edits the task cannot have before the search, not after it."""
+    asked = [f"--{k.replace('_', '-')} {getattr(config, k)}" for k in ("improve", "improve_every")
+             if getattr(config, k)]
+    if asked and native_kernel(spec.id) is None:
+        raise ConfigError(
+            f"{' and '.join(asked)}: advantage-guided edits need a task with a native kernel "
+            f"(CartPole-v1, MountainCar-v0, Acrobot-v1); {spec.id} has none, so drop the "
+            "option or set it to 0"
+        )
 
 
 def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:

@@ -13,6 +13,7 @@ from .archive import MapElites
 from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
 from .errors import ConfigError
 from .evaluation import Evaluator, confirm_seeds, search_seeds, validation_seeds
+from .improve import improve
 from .language import parse
 from .operators import DEFAULT_WEIGHTS, MUTATIONS, SearchSpace, crossover, mutate, random_policy
 from .policy import Policy
@@ -281,8 +282,6 @@ def _improve_one(policy: Policy, generation: int, *, toolbox, rounds: int = 1):
     """``rounds`` rounds of advantage-guided edits of ``policy`` on generation
     ``generation``'s own episodes (:func:`basil_gp.improve.improve`); the better policy,
     or ``None`` if no edit was kept."""
-    from .improve import improve
-
     better, log = improve(policy, toolbox, rounds, patience=rounds, key=generation)
     return better if any(r["accepted"] for r in log) else None
 

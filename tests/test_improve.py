@@ -159,3 +159,12 @@ def test_evolve_applies_the_edits_and_reports_them(tmp_path):
     off = evolve(RunConfig(**settings, improve=0), tmp_path / "off")
     assert off.edits == []
     assert "| advantage-guided edits | none |" in (tmp_path / "off" / "report.md").read_text()
+
+
+def test_edits_on_a_task_without_a_native_kernel_are_refused_before_the_search(tmp_path):
+    from basil_gp.runner import evolve
+
+    config = RunConfig(env="BasilTestShortCartPole-v0", improve=2, generations=1)
+    with pytest.raises(ConfigError, match="--improve 2: advantage-guided edits need a task"):
+        evolve(config, tmp_path / "run")
+    assert not (tmp_path / "run" / "checkpoint.pkl").exists()
