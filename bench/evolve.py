@@ -4,7 +4,10 @@
 Prints per task: the median search wall time, generations, the best policy's rules and
 predicates, and its mean ± std over 1,000 held-out test episodes (seeds 1,000,000 + i).
 
-    python bench/evolve.py [--seeds 5] [--tasks CartPole-v1 ...]
+    python bench/evolve.py [--seeds 5] [--tasks CartPole-v1 ...] [--set KEY=VALUE ...]
+
+``--set`` changes a ``RunConfig`` setting for every run (``--set improve=0``: the genetic
+algorithm alone).
 
 :func:`run_seed` is the one place the benchmarks run ``basil evolve ENV --seed S``;
 ``bench/paper_table.py`` uses it for its BASIL rows.
@@ -78,16 +81,31 @@ def median_row(task: str, runs: list[dict]) -> str:
     )
 
 
+def _setting(item: str) -> tuple[str, object]:
+    key, sep, value = item.partition("=")
+    if not sep or key not in RunConfig.__dataclass_fields__:
+        raise SystemExit(f"--set takes KEY=VALUE with a RunConfig key, got {item!r}")
+    for kind in (int, float):
+        try:
+            return key, kind(value)
+        except ValueError:
+            pass
+    return key, value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--tasks", nargs="+", default=list(TASKS))
+    parser.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                        help="RunConfig settings for every run, e.g. improve=0")
     args = parser.parse_args()
+    settings = dict(_setting(item) for item in args.set)
     print(f"command: {machine.command()}")
     print(f"machine: {machine.describe()}")
     rows = []
     for task in args.tasks:
-        runs = run_task(task, args.seeds)
+        runs = run_task(task, args.seeds, **settings)
         rows.append(median_row(task, runs))
         print(f"  median-seed policy for {task}:")
         print("    " + median_run(runs)["policy"].replace("\n", "\n    ").rstrip())
