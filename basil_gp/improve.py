@@ -378,21 +378,26 @@ def _race(pool, seeds, toolbox, significance: float):
     return alive[pick] if pick else 0, bound, returns[pick]
 
 
+def _paired_gain(pool, returns: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard error of each of ``pool[1:]``'s gain in fitness over ``pool[0]``,
+    episode by episode (``returns``: ``[len(pool), E]`` on the same episodes)."""
+    diff = returns[1:] - returns[0]
+    extra = np.array([p.complexity - pool[0].complexity for p in pool[1:]])
+    se = diff.std(axis=1) / np.sqrt(max(diff.shape[1], 1))
+    return diff.mean(axis=1) - lam * extra, se
+
+
 def _ranked(pool, returns: np.ndarray, lam: float) -> list[int]:
     """Indices of ``pool[1:]`` (into ``pool``) by their mean paired gain, best first."""
-    gain = (returns[1:] - returns[0]).mean(axis=1)
-    gain = gain - lam * np.array([p.complexity - pool[0].complexity for p in pool[1:]])
-    return [int(j) + 1 for j in np.argsort(-gain, kind="stable")]
+    mean, _ = _paired_gain(pool, returns, lam)
+    return [int(j) + 1 for j in np.argsort(-mean, kind="stable")]
 
 
 def _significant_best(pool, returns: np.ndarray, lam: float, z: float) -> tuple[int, float]:
-    """The proposal (index into ``pool``; 0: the policy itself) whose paired gain in
-    fitness over ``pool[0]`` on the same episodes has the highest mean − z · se, if
-    that is above 0; and that lower bound."""
-    n = returns.shape[1]
-    diff = returns[1:] - returns[0]
-    extra = np.array([p.complexity - pool[0].complexity for p in pool[1:]])
-    bound = diff.mean(axis=1) - lam * extra - z * diff.std(axis=1) / np.sqrt(max(n, 1))
+    """The proposal (index into ``pool``; 0: the policy itself) whose paired gain has the
+    highest mean − z · se, if that is above 0; and that lower bound."""
+    mean, se = _paired_gain(pool, returns, lam)
+    bound = mean - z * se
     if not len(bound) or bound.max() <= 0:
         return 0, 0.0
     best = int(np.argmax(bound))

@@ -96,15 +96,23 @@ def test_proposals_keep_an_exact_rule_count():
     assert {p.move for p in found} <= {"replace", "fallback"}
 
 
-def test_split_is_proposed_where_single_edits_lose():
-    """From the dead-zone policy, narrowing its first rule alone loses; splitting it into
-    two narrowed copies gains (bench/acrobot_best.basil has that shape)."""
+def test_splits_are_two_narrowed_copies_of_a_rule():
+    """A split replaces a rule ``R -> a`` by ``R and p1 -> a`` then ``R and p2 -> a`` (the
+    shape of bench/acrobot_best.basil against the dead-zone policy it came from)."""
     tb = make_toolbox("Acrobot-v1", seed=0)
     policy = parse(POLICIES["Acrobot-v1"])
-    found = propose(policy, branch_values(policy, "Acrobot-v1", range(300)), tb.space, 0.25,
-                    k=400, z=0.0)
-    splits = [p for p in found if p.move == "split"]
-    assert splits and all(len(p.policy) == len(policy) + 1 for p in splits)
+    data = branch_values(policy, "Acrobot-v1", range(50))
+    splits = [p for p in _Scorer(policy, data, tb.space, 0.25, z=0.0).proposals(k=5)
+              if p.move == "split"]
+    assert len(splits) == 5 * 3  # five per rule of one predicate
+    for proposal in splits:
+        new = proposal.policy
+        i = next(j for j in range(len(policy)) if new[j] != policy[j])
+        rule = policy[i]
+        assert len(new) == len(policy) + 1 and new[i + 2 :] == policy[i + 1 :]
+        for copy in new[i : i + 2]:
+            assert copy.action == rule.action and copy.predicates[:-1] == rule.predicates
+        assert new[i].predicates[-1] != new[i + 1].predicates[-1]
 
 
 def test_improve_is_reproducible_and_improves():
