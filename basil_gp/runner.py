@@ -252,7 +252,8 @@ def _check_improve(config: RunConfig, spec) -> None:
 
 def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:
     """The chosen policy after advantage-guided edits, kept only if its validation
-    fitness is at least the chosen one's; and the edits' log."""
+    fitness is at least the chosen one's; and the edits' log (kept edits the validation
+    check undid are marked ``undone``)."""
     rounds = config.improve if config.improve is not None else DEFAULT_IMPROVE.get(spec.id, 0)
     if not rounds:
         return chosen, []
@@ -263,7 +264,7 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     lam = toolbox.evaluator.lam
     kept = improved.validation - lam * improved.complexity
     if kept < chosen.validation - lam * chosen.complexity:
-        return chosen, log
+        return chosen, [{**r, "undone": r["accepted"]} for r in log]
     return improved, log
 
 
@@ -439,11 +440,21 @@ def summary_lines(result: RunResult) -> list[str]:
 
 
 def _edits_line(edits: list[dict]) -> str:
+    """The report's account of the advantage-guided edits.
+
+    Example:
+        >>> _edits_line([{"move": "insert", "accepted": True},
+        ...              {"move": "split", "accepted": False}])
+        '1 kept in 2 rounds (insert)'
+        >>> _edits_line([{"move": "insert", "accepted": True, "undone": True}])
+        '0 kept in 1 round; undone by the validation check'
+    """
     if not edits:
         return "none"
-    kept = [e["move"] for e in edits if e["accepted"]]
+    kept = [e["move"] for e in edits if e["accepted"] and not e.get("undone")]
     moves = f" ({', '.join(kept)})" if kept else ""
-    return f"{len(kept)} kept in {_plural(len(edits), 'round')}{moves}"
+    undone = "; undone by the validation check" if any(e.get("undone") for e in edits) else ""
+    return f"{len(kept)} kept in {_plural(len(edits), 'round')}{moves}{undone}"
 
 
 def _plural(n: int, word: str) -> str:
