@@ -137,6 +137,7 @@ class _Scorer:
         q = np.asarray(data.returns, dtype=np.float64)
         # every stride-th state stands for stride states: sums estimate whole episodes'
         self.adv = (q - q[np.arange(n), self.actions[self.first]][:, None]) * data.stride
+        self._reach_cache: tuple = (None, None, None)
 
     # -- the moves -------------------------------------------------------------------
     def proposals(self, k: int):
@@ -163,21 +164,29 @@ class _Scorer:
         g = self.actions[self.after[i][rows]]
         return self.adv[rows][np.arange(int(rows.sum())), g]
 
+    def _reaching(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """The states that reach rule ``i`` (no earlier rule fires), and the predicate
+        masks on them (computed once for the moves at ``i``)."""
+        if self._reach_cache[0] != i:
+            rows = self.first >= i
+            self._reach_cache = (i, rows, self.masks[:, rows])
+        return self._reach_cache[1], self._reach_cache[2]
+
     def _replace(self, i: int, k: int):
-        rows = self.first >= i
+        rows, masks = self._reaching(i)
         fall = self._after(i, rows)
         old = len(self.policy[i].predicates)
         for action in range(self.space.n_actions):
             w = self.adv[rows, action] - fall
-            for score, preds in self._conditions(self.masks[:, rows], rows, w, fall, k):
+            for score, preds in self._conditions(masks, rows, w, fall, k):
                 rules = [*self.policy[:i], Rule(preds, action), *self.policy[i + 1 :]]
                 yield self._proposal(rules, score, len(preds) - old, "replace")
 
     def _insert(self, j: int, k: int):
-        rows = self.first >= j
+        rows, masks = self._reaching(j)
         for action in range(self.space.n_actions):
             w = self.adv[rows, action]
-            for score, preds in self._conditions(self.masks[:, rows], rows, w, None, k):
+            for score, preds in self._conditions(masks, rows, w, None, k):
                 rules = [*self.policy[:j], Rule(preds, action), *self.policy[j:]]
                 yield self._proposal(rules, score, len(preds), "insert")
 
@@ -226,7 +235,8 @@ class _Scorer:
             return []
         base_e = None if base is None else self._totals(rows, base)
         w32 = w.astype(np.float32)
-        shortlist = _top(masks @ w32, SHORTLIST * k)  # by mean, then re-ranked
+        sums = masks @ w32  # each condition's summed gain over all episodes
+        shortlist = _top(sums, SHORTLIST * k)  # by mean, then re-ranked
         per_episode = self._episode_sums(rows, masks[shortlist] * w32)
         if base_e is not None:
             per_episode = per_episode + base_e
@@ -237,17 +247,18 @@ class _Scorer:
             for t in _top(score - self.lam, k)
         ]
         if self.space.max_predicates >= 2:
-            found += [(s, pair) for s, pair in self._pairs(masks, rows, w, base_e, k)]
+            found += list(self._pairs(masks, rows, w32, base_e, k, sums))
         return found
 
-    def _pairs(self, masks, rows, w, base_e, k: int):
+    def _pairs(self, masks, rows, w, base_e, k: int, sums=None):
         """The ``k`` best pairs ``(p1, p2)`` where both of ``masks`` hold, summing ``w``.
 
-        ``p1`` is one of the ``LEADS`` best single conditions, ``p2`` any; the best
+        ``p1`` is one of the ``LEADS`` best single conditions (by ``sums``, each single
+        condition's total, where the caller has them), ``p2`` any; the best
         ``SHORTLIST · k`` pairs by mean are re-ranked by mean − z · se.
         """
         m, w = masks, w.astype(np.float32)
-        leads = _top(m @ w, LEADS)
+        leads = _top(m @ w if sums is None else sums, LEADS)
         mean = ((m[leads] * w) @ m.T) / self.n_episodes  # [L, U]
         mean[self.same[leads]] = -np.inf
         shortlist = _top(mean.ravel(), SHORTLIST * k)
