@@ -19,9 +19,8 @@ import numpy as np
 from . import algorithms
 from .archive import MapElites
 from .config import RunConfig
-from .engine.evaluate import warm_up
-from .engine.native import native_kernel
-from .errors import BasilError, ConfigError
+from .engine.evaluate import branch_kernel, warm_up
+from .errors import BasilError, ConfigError, TaskError
 from .evaluation import test_seeds
 from .improve import improve
 from .io import write_atomic
@@ -239,15 +238,15 @@ DEFAULT_IMPROVE = {"Acrobot-v1": 8}
 
 
 def _check_improve(config: RunConfig, spec) -> None:
-    """Refuse edits the task cannot have before the search, not after it."""
-    asked = [f"--{k.replace('_', '-')} {getattr(config, k)}" for k in ("improve", "improve_every")
-             if getattr(config, k)]
-    if asked and native_kernel(spec.id) is None:
-        raise ConfigError(
-            f"{' and '.join(asked)}: advantage-guided edits need a task with a native kernel "
-            f"(CartPole-v1, MountainCar-v0, Acrobot-v1); {spec.id} has none, so drop the "
-            "option or set it to 0"
-        )
+    """Refuse final edits the task cannot have before the search, not after it
+    (``improve_every`` is checked by :func:`~basil_gp.make_toolbox`)."""
+    if config.improve:
+        try:
+            branch_kernel(spec)
+        except TaskError as exc:
+            raise ConfigError(
+                f"--improve {config.improve}: {exc}; drop the option or set it to 0"
+            ) from None
 
 
 def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:

@@ -11,7 +11,8 @@ from deap import base, tools
 
 from .archive import MapElites
 from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
-from .errors import ConfigError
+from .engine.evaluate import branch_kernel
+from .errors import ConfigError, TaskError
 from .evaluation import Evaluator, confirm_seeds, search_seeds, validation_seeds
 from .improve import improve
 from .language import parse
@@ -131,6 +132,13 @@ def make_toolbox(
     cfg = {**task_defaults(spec), **{k: v for k, v in config.items() if v is not None}}
     seed = 0 if seed is None else int(seed)
     _check_config(cfg)
+    if cfg["improve_every"]:
+        try:
+            branch_kernel(spec)
+        except TaskError as exc:
+            raise ConfigError(
+                f"improve_every={cfg['improve_every']}: {exc}; set it to 0"
+            ) from None
 
     thresholds = cfg["thresholds"] or threshold_sets(spec, n=cfg["n_thresholds"], seed=seed)
     if len(thresholds) != spec.obs_dim:

@@ -176,3 +176,8 @@ def test_edits_on_a_task_without_a_native_kernel_are_refused_before_the_search(t
     with pytest.raises(ConfigError, match="--improve 2: advantage-guided edits need a task"):
         evolve(config, tmp_path / "run")
     assert not (tmp_path / "run" / "checkpoint.pkl").exists()
+
+
+def test_improve_every_on_a_task_without_a_native_kernel_is_refused_by_the_toolbox():
+    with pytest.raises(ConfigError, match="improve_every=3: advantage-guided edits need a task"):
+        make_toolbox("BasilTestShortCartPole-v0", improve_every=3)

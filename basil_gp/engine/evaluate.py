@@ -169,6 +169,24 @@ class BranchValues:
     stride: int = 1
 
 
+def branch_kernel(task: str | TaskSpec):
+    """The native kernel :func:`branch_values` runs ``task`` on, or a :class:`TaskError`
+    that says it has none (so callers can refuse before they search, not after).
+
+    Example:
+        >>> branch_kernel("Acrobot-v1").__name__
+        'AcrobotKernel'
+    """
+    spec = get_task(task)
+    kernel = native_kernel(spec.id)
+    if kernel is None or (spec.obs_dim, spec.n_actions) != (kernel.obs_dim, kernel.n_actions):
+        raise TaskError(
+            f"advantage-guided edits need a task with a native kernel "
+            f"(CartPole-v1, MountainCar-v0, Acrobot-v1); {spec.id} has none"
+        )
+    return kernel
+
+
 def branch_values(
     policy: Policy, task: str | TaskSpec, seeds: Sequence[int], *, stride: int = 1
 ) -> BranchValues:
@@ -194,12 +212,7 @@ def branch_values(
     check_policy_fits(policy, spec)
     if operator.index(stride) < 1:
         raise ValueError(f"stride must be a positive int, got {stride!r}")
-    kernel = native_kernel(spec.id)
-    if kernel is None or (spec.obs_dim, spec.n_actions) != (kernel.obs_dim, kernel.n_actions):
-        raise TaskError(
-            f"branch values need a task with a native kernel (CartPole-v1, MountainCar-v0, "
-            f"Acrobot-v1); {spec.id} has none"
-        )
+    kernel = branch_kernel(spec)
     from .jit import branch_values_jit, numba
 
     if numba is None:  # pragma: no cover - numba is a dependency
