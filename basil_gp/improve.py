@@ -12,7 +12,7 @@ those states. That scores every edit of a kind at once, as a few array products:
   (a changed threshold, operator, variable or action, a narrowed or widened rule);
 - **insert** such a rule at any position; **remove** a rule;
 - **split** rule *i* into two narrowed copies with its action (``R and p1``,
-  ``R and p2``), which single edits reach only through a worse policy;
+  ``R and p2``), a move random mutation seldom makes;
 - change the **fallback** action.
 
 Each is ranked by its predicted gain in fitness less a standard error over episodes. The
@@ -175,10 +175,11 @@ class _Scorer:
     def _replace(self, i: int, k: int):
         rows, masks = self._reaching(i)
         fall = self._after(i, rows)
+        fall_e = self._totals(rows, fall)  # per episode, the same for every new action
         old = len(self.policy[i].predicates)
         for action in range(self.space.n_actions):
             w = self.adv[rows, action] - fall
-            for score, preds in self._conditions(masks, rows, w, fall, k):
+            for score, preds in self._conditions(masks, rows, w, fall_e, k):
                 rules = [*self.policy[:i], Rule(preds, action), *self.policy[i + 1 :]]
                 yield self._proposal(rules, score, len(preds) - old, "replace")
 
@@ -227,13 +228,13 @@ class _Scorer:
         e = self.n_episodes
         return totals.mean(axis=-1), totals.std(axis=-1) / np.sqrt(e)
 
-    def _conditions(self, masks, rows, w, base, k: int):
+    def _conditions(self, masks, rows, w, base_e, k: int):
         """The ``k`` best conditions of one and of two predicates for a rule whose
-        firing states (of ``rows``) gain ``w``, on top of ``base`` (``[N_rows]`` or
-        ``None``); each as ``(mean − z · se of the per-episode total, predicates)``."""
+        firing states (of ``rows``) gain ``w``, on top of ``base_e`` (a per-episode
+        ``[E]`` or ``None``); each as ``(mean − z · se of the per-episode total,
+        predicates)``."""
         if not rows.any():
             return []
-        base_e = None if base is None else self._totals(rows, base)
         w32 = w.astype(np.float32)
         sums = masks @ w32  # each condition's summed gain over all episodes
         shortlist = _top(sums, SHORTLIST * k)  # by mean, then re-ranked

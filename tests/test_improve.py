@@ -149,11 +149,17 @@ def test_basil_breeds_from_what_improve_returns():
         return tb.clone(better) if generation == 2 else None
 
     tb.register("improve", fake_improve)
+    bred = {}
+
+    def keep(gen, population, archive, logbook):
+        bred[gen] = [p.key() for p in population]
+
     archive, _ = algorithms.basil(tb.population(n=20), tb, tb.archive(), ngen=4, cxpb=0.5,
                                   mutpb=0.9, n_elites=5, verbose=False, target=1e9,
-                                  improve_every=2)
+                                  improve_every=2, on_generation=keep)
     assert asked == [2, 4]
     assert any(e.key() == better.key() for e in archive)
+    assert better.key() in bred[2] and better.key() not in bred[1]  # an elite from gen 2
 
 
 def test_evolve_applies_the_edits_and_reports_them(tmp_path):
