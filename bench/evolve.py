@@ -7,7 +7,7 @@ predicates, and its mean ± std over 1,000 held-out test episodes (seeds 1,000,0
     python bench/evolve.py [--seeds 5] [--tasks CartPole-v1 ...] [--set KEY=VALUE ...]
 
 ``--set`` changes a ``RunConfig`` setting for every run (``--set improve=0``: the genetic
-algorithm alone).
+algorithm alone); several go after one ``--set`` or after one each.
 
 :func:`run_seed` is the one place the benchmarks run ``basil evolve ENV --seed S``;
 ``bench/paper_table.py`` uses it for its BASIL rows.
