@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from basil_gp import ConfigError, TaskError, evaluate, make_toolbox, parse
+from basil_gp import BasilError, ConfigError, TaskError, evaluate, make_toolbox, parse
 from basil_gp.config import RunConfig
 from basil_gp.engine import branch_values
 from basil_gp.improve import _Scorer, improve, propose
@@ -59,6 +59,16 @@ gym.register(
 def test_branch_values_need_a_native_kernel():
     with pytest.raises(TaskError, match="native kernel"):
         branch_values(parse("if s[0] > 0 then 1 else 0"), "BasilTestShortCartPole-v0", [0])
+
+
+def test_branch_values_refuse_compiled_math_that_is_not_numpys(monkeypatch):
+    """Where the compiled kernels would not give Gymnasium's bits, evaluate falls back to
+    NumPy; branch values have no such fallback, so they say so instead of running."""
+    import basil_gp.engine.jit as jit
+
+    monkeypatch.setattr(jit, "jit_ready", lambda: False)
+    with pytest.raises(BasilError, match="compiled kernels need Numba"):
+        branch_values(parse(POLICIES["CartPole-v1"]), "CartPole-v1", [0])
 
 
 def _actions(policy, obs) -> np.ndarray:

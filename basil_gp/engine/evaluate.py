@@ -195,8 +195,9 @@ def branch_values(
 
     The tasks with a native kernel are deterministic once reset, so each branch's return
     is exact: ``returns[n, a] - returns[n, policy's action]`` is the advantage of ``a``
-    at state ``n``. Needs Numba and a task with a native kernel (CartPole-v1,
-    MountainCar-v0, Acrobot-v1).
+    at state ``n``. Needs a task with a native kernel (CartPole-v1, MountainCar-v0,
+    Acrobot-v1) and the compiled kernels (Numba, giving NumPy's sin, cos and pow bits on
+    this machine), the only ones that branch.
 
     Example:
         >>> from basil_gp import parse
@@ -213,10 +214,9 @@ def branch_values(
     if operator.index(stride) < 1:
         raise ValueError(f"stride must be a positive int, got {stride!r}")
     kernel = branch_kernel(spec)
-    from .jit import branch_values_jit, numba
+    _compiled_ready("numba")  # the branches run compiled only: refuse inexact math here
+    from .jit import branch_values_jit
 
-    if numba is None:  # pragma: no cover - numba is a dependency
-        raise BasilError("branch values need Numba; install it with: pip install numba")
     seeds = [operator.index(s) for s in seeds]
     obs, returns, episode, step = branch_values_jit(
         kernel, compile_policies([policy]), spec.id, seeds, _time_limit(spec), stride
