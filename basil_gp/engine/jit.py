@@ -220,6 +220,8 @@ def _rollout(
                     state_max[item, i] = max(state_max[item, i], obs[i])
                 counts[p, r] += 1
             a = values[p, r]
+            # _step's dispatch, written out: calling _step (even inlined) made an Acrobot
+            # step 5-9 % slower here (2-core Xeon, 10 x 1,000 episodes of one policy)
             if task == 0:
                 term = _cartpole_step(s, a, obs)
             elif task == 1:
