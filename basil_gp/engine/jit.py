@@ -359,7 +359,8 @@ def branch_values_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seed
     raw, first_obs = start_states(task_id, seeds)
     start = np.ascontiguousarray(kernel_cls.load(raw))
     actions = kernel_cls.action_values().astype(np.float64)
-    values = actions[compiled.action_table()]
+    table = compiled.action_table()  # [1, R + 1]: the action of each rule, then the fallback
+    values = actions[table]
     cap = len(seeds) * (-(-max_steps // stride))
     d, n_act = kernel_cls.obs_dim, len(actions)
     rows_obs = np.empty((cap, d), np.float32)
@@ -371,7 +372,7 @@ def branch_values_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seed
             TASK_CODES[kernel_cls], start, np.ascontiguousarray(first_obs, np.float32),
             compiled.dims, compiled.is_greater, compiled.thresholds,
             compiled.predicate_mask.sum(axis=2).astype(np.intp),
-            compiled.n_rules.astype(np.intp), values, compiled.action_table().astype(np.intp),
+            compiled.n_rules.astype(np.intp), values, table.astype(np.intp),
             actions, max_steps, stride,
             rows_obs, rows_ep, rows_t, branch_len, branch_term, TWO,
         )
