@@ -259,6 +259,7 @@ _EVOLVE_KEYS = (
     "validation_episodes",
     "confirm",
     "confirm_episodes",
+    "horizon",
     "improve",
     "improve_every",
     "test_episodes",
@@ -513,6 +514,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="E",
         help="episodes of that confirmation (20)",
+    )
+    p.add_argument(
+        "--horizon",
+        type=int,
+        metavar="H",
+        help="search episodes end after H steps, validation and test ones never early "
+        "(Acrobot 200; 0: the task's time limit)",
     )
     p.add_argument(
         "--improve",

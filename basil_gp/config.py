@@ -42,6 +42,7 @@ class RunConfig:
     validation_episodes: int | None = None
     confirm: int | None = None
     confirm_episodes: int | None = None
+    horizon: int | None = None
     improve: int | None = None
     improve_every: int | None = None
     test_episodes: int = 1000
@@ -67,6 +68,7 @@ class RunConfig:
             "validation_episodes": self.validation_episodes,
             "confirm": self.confirm,
             "confirm_episodes": self.confirm_episodes,
+            "horizon": self.horizon,
             "improve_every": self.improve_every,
         }
 
@@ -94,7 +96,7 @@ class RunConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{key} must be a whole number >= 1, got {value!r}")
-        for key in ("improve", "improve_every"):
+        for key in ("improve", "improve_every", "horizon"):
             value = getattr(self, key)
             if value is not None and (
                 isinstance(value, bool) or not isinstance(value, int) or value < 0

@@ -101,7 +101,8 @@ test_seeds.__test__ = False  # not a pytest test
 
 
 def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
-    """Evaluate one chunk: ``(task, policies, seeds, behaviour, max_batch)``.
+    """Evaluate one chunk: ``(task, policies, seeds, behaviour, max_batch, max_steps)``
+    (``max_steps``: the episodes' time limit, ``None`` for the task's own).
 
     Returns the returns ``[P, E]`` and, when asked for, the mean of each state variable
     over every visited state ``[P, D]``. A module-level function, so it pickles.
@@ -109,18 +110,21 @@ def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
     Example:
         >>> from basil_gp import parse
         >>> p = parse("if s[2] > 0 then 1 else 0")
-        >>> rollout_chunk(("CartPole-v1", [p], [0, 1], False, None))
+        >>> rollout_chunk(("CartPole-v1", [p], [0, 1], False, None, None))
         (array([[41., 51.]]), None)
-        >>> returns, behaviour = rollout_chunk(("CartPole-v1", [p], [0, 1], True, None))
+        >>> rollout_chunk(("CartPole-v1", [p], [0, 1], False, None, 45))
+        (array([[41., 45.]]), None)
+        >>> returns, behaviour = rollout_chunk(("CartPole-v1", [p], [0, 1], True, None, None))
         >>> behaviour.shape
         (1, 4)
     """
     from .engine import evaluate
 
-    task, policies, seeds, behaviour, max_batch = job
+    task, policies, seeds, behaviour, max_batch, max_steps = job
+    run = dict(seeds=seeds, max_batch=max_batch, max_steps=max_steps)
     if not behaviour:
-        return evaluate(policies, task, seeds=seeds, max_batch=max_batch), None
-    details = evaluate(policies, task, seeds=seeds, max_batch=max_batch, details=True)
+        return evaluate(policies, task, **run), None
+    details = evaluate(policies, task, **run, details=True)
     weights = details.lengths[:, :, None]
     visited = np.maximum(details.lengths.sum(axis=1), 1)[:, None]
     return details.returns, (details.state_mean * weights).sum(axis=1) / visited
@@ -159,6 +163,11 @@ class Evaluator:
         behaviour: also record each policy's mean visited state (for descriptors).
         chunk_size: policies per batched rollout (0: the whole population at once).
         max_batch: most simultaneous environments inside one rollout.
+        horizon: the time limit of the episodes that set fitness (``None``: the task's
+            own). A shorter one stops a failing policy's episodes early, where most
+            search time goes on tasks whose good episodes are short (Acrobot-v1); its
+            fitness is then a mean return over truncated episodes. :meth:`returns`
+            keeps the task's limit unless told otherwise.
 
     Example:
         >>> from basil_gp import parse
@@ -176,6 +185,7 @@ class Evaluator:
     behaviour: bool = False
     chunk_size: int = 0
     max_batch: int | None = None
+    horizon: int | None = None
 
     def fitness(self, mean_return: float, policy: Policy) -> float:
         """Mean return − λ · predicates."""
@@ -187,17 +197,19 @@ class Evaluator:
         seeds,
         map: Callable = map,
         behaviour: bool | None = None,
+        max_steps: int | None = None,
     ):
         """Returns ``[P, E]`` and behaviours (or ``None``), chunked through ``map``.
 
-        ``behaviour`` overrides the evaluator's own setting for this call.
+        ``behaviour`` overrides the evaluator's own setting for this call; ``max_steps``
+        is the episodes' time limit (``None``: the task's own).
         """
         behaviour = self.behaviour if behaviour is None else behaviour
         plain = [Policy(p, p.fallback) for p in policies]  # no fitness travels to workers
         size = self.chunk_size or max(len(plain), 1)
         seeds = np.asarray(seeds, dtype=np.int64)
         jobs = [
-            (self.task, plain[i : i + size], seeds, behaviour, self.max_batch)
+            (self.task, plain[i : i + size], seeds, behaviour, self.max_batch, max_steps)
             for i in range(0, len(plain), size)
         ]
         results = list(map(rollout_chunk, jobs))
@@ -216,7 +228,8 @@ class Evaluator:
         merge: bool = True,
         signatures: bool = False,
     ) -> int:
-        """Evaluate ``population`` on ``seeds`` in place; returns how many were evaluated.
+        """Evaluate ``population`` on ``seeds`` (episodes cut at ``horizon``) in place;
+        returns how many were evaluated.
 
         With ``merge``, a policy that already has a valid fitness (an elite carried over)
         adds the new episodes to its old ones, so its estimate sharpens every generation.
@@ -226,7 +239,8 @@ class Evaluator:
         if not population:
             return 0
         returns, states = self.returns(
-            population, seeds, map=map, behaviour=self.behaviour or signatures
+            population, seeds, map=map, behaviour=self.behaviour or signatures,
+            max_steps=self.horizon,
         )
         for i, policy in enumerate(population):
             if signatures:

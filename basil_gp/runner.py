@@ -232,7 +232,7 @@ def evolve(
     return result
 
 
-DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 40}
+DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 50}
 # Rounds of advantage-guided edits of the final policy (basil_gp.improve), where they pay
 DEFAULT_IMPROVE = {"Acrobot-v1": 8}
 

@@ -25,7 +25,9 @@ from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 TASK_DEFAULTS: dict[str, dict] = {
     "CartPole-v1": dict(max_rules=2, lam=1.0),
     "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20),
-    "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50),
+    # horizon: good episodes end in under 200 steps (99.7 % of the dead-zone policy's),
+    # failing children would run to 500, and those were half of all search steps
+    "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50, horizon=200),
     # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so more
     # episodes, fewer validation episodes, room for a heuristic's rules (issue 9).
     "LunarLander-v3": dict(
@@ -45,6 +47,7 @@ BASE_DEFAULTS = dict(
     validation_episodes=1000,
     confirm=0,
     confirm_episodes=20,
+    horizon=0,
     descriptor="structure",
     bins=None,
     n_thresholds=21,
@@ -112,6 +115,9 @@ def make_toolbox(
             before they meet the archive (for noisy tasks; 0 turns it off).
             ``improve_every=k``: every ``k`` generations the best elite gets a round of
             advantage-guided edits (:mod:`basil_gp.improve`; 0 turns it off).
+            ``horizon=h``: the episodes that set fitness (``evaluate``,
+            ``evaluate_population``) end after ``h`` steps, a failing policy's early;
+            validation episodes keep the task's time limit (0: the task's limit).
 
     Example:
         >>> tb = make_toolbox("CartPole-v1", seed=0)
@@ -158,6 +164,7 @@ def make_toolbox(
         behaviour=bool(getattr(descriptor, "needs_behaviour", False)),
         chunk_size=int(cfg["chunk_size"]),
         max_batch=cfg["max_batch"],
+        horizon=cfg["horizon"] or None,
     )
     rng = random.Random(seed)
     weights = {**DEFAULT_WEIGHTS, **(cfg["mutation_weights"] or {})}
@@ -216,6 +223,7 @@ def _check_config(cfg: dict) -> None:
     positive_int("improve_every", 0)
     positive_int("confirm", 0)
     positive_int("confirm_episodes")
+    positive_int("horizon", 0)
     if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
         raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
     weights = cfg["mutation_weights"] or {}

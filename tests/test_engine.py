@@ -75,6 +75,21 @@ def test_native_equals_gymnasium_hand_written(task, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("task", sorted(HAND))
+def test_a_shorter_time_limit_equals_gymnasiums_time_limit(task, backend):
+    limit = {"CartPole-v1": 100, "MountainCar-v0": 150, "Acrobot-v1": 100}[task]
+    seeds = list(range(100, 100 + EPISODES[task]))
+    got = evaluate(HAND[task], task, seeds=seeds, details=True, backend=backend,
+                   max_steps=limit)
+    env = gym.make(task, max_episode_steps=limit)
+    for i, p in enumerate(HAND[task]):
+        for j, s in enumerate(seeds):
+            ref = reference_episode(p, env, s)
+            assert (got.returns[i, j], got.lengths[i, j]) == (ref.ret, ref.length)
+    assert (got.lengths == limit).any() and (got.lengths < limit).any()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("task", sorted(HAND))
 def test_native_equals_gymnasium_random_policies_in_detail(task, backend):
     policies = random_policies(task, 12, seed=4)
     seeds = [7, 1_000_003]
@@ -253,6 +268,9 @@ def test_bad_arguments():
         evaluate(p, "CartPole-v1", episodes=2, seeds=[1, 2, 3])
     with pytest.raises(ValueError, match="max_batch"):
         evaluate(p, "CartPole-v1", episodes=2, max_batch=0)
+    for steps in (0, True, 2.5):
+        with pytest.raises(ValueError, match="max_steps must be a positive int"):
+            evaluate(p, "CartPole-v1", episodes=2, max_steps=steps)
     with pytest.raises(TypeError, match="Policy"):
         evaluate(["if s[0] > 0 then 1 else 0"], "CartPole-v1", episodes=1)
     with pytest.raises(ValueError, match="backend must be one of auto, numba, numpy"):

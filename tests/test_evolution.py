@@ -46,6 +46,25 @@ def test_elites_accumulate_episodes_across_generations():
     assert p.mean_return == pytest.approx(both.mean())
 
 
+def test_horizon_cuts_the_search_episodes_and_never_the_validation_ones():
+    idle = bg.parse("if s[0] > 2 then 0 else 1")  # no torque: never swings up, 500 steps
+    swing = bg.parse("if s[5] > 0 then 2 else 0")
+    tb = bg.make_toolbox("Acrobot-v1", seed=0, episodes=4, confirm=0)
+    assert tb.config["horizon"] == 200  # the task's default
+    tb.evaluate_population([idle, swing], 1)
+    cut = bg.evaluate([idle, swing], "Acrobot-v1", seeds=search_seeds(0, 1, 4), max_steps=200)
+    assert idle.mean_return == -200.0
+    assert swing.mean_return == pytest.approx(cut[1].mean())
+    assert tb.evaluate(bg.parse("if s[0] > 2 then 0 else 1")) == (-200.0 - 0.25,)
+    assert tb.validate([idle], episodes=3).tolist() == [-500.0]
+    whole = bg.make_toolbox("Acrobot-v1", seed=0, episodes=4, confirm=0, horizon=0)
+    idle = bg.parse("if s[0] > 2 then 0 else 1")
+    whole.evaluate_population([idle], 1)
+    assert idle.mean_return == -500.0  # horizon=0: the task's own time limit
+    with pytest.raises(ConfigError, match="horizon must be an integer >= 0"):
+        bg.make_toolbox("Acrobot-v1", horizon=-5)
+
+
 def test_confirm_gives_the_fittest_of_a_generation_more_episodes():
     tb = bg.make_toolbox("CartPole-v1", seed=0, episodes=5, confirm=2, confirm_episodes=7)
     elite = bg.parse("if s[3] > 0 then 1 else 0")

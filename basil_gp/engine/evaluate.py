@@ -61,6 +61,7 @@ def evaluate(
     max_batch: int | None = None,
     details: bool = False,
     backend: str = "auto",
+    max_steps: int | None = None,
 ) -> np.ndarray | Evaluation:
     """Undiscounted returns ``[P, E]`` of every policy on the same ``E`` episodes.
 
@@ -84,6 +85,9 @@ def evaluate(
             and rule counts instead of the returns alone.
         backend: how the native kernels run: ``"auto"`` (compiled where possible),
             ``"numba"`` (compiled, or an error) or ``"numpy"``; the returns are the same.
+        max_steps: the episodes' time limit (default: the task's own): an episode still
+            running then is truncated, as by Gymnasium's ``TimeLimit`` wrapper
+            (``gymnasium.make(id, max_episode_steps=max_steps)``).
 
     Raises:
         TaskError: an unknown id or unsupported spaces.
@@ -96,6 +100,8 @@ def evaluate(
         array([[428., 500., 500.]])
         >>> evaluate([p], "CartPole-v1", seeds=[7], details=True).lengths
         array([[500]])
+        >>> evaluate(p, "CartPole-v1", episodes=3, seed=0, max_steps=450)
+        array([[428., 450., 450.]])
     """
     if isinstance(policies, Policy):
         policies = [policies]
@@ -111,7 +117,8 @@ def evaluate(
             where = f"policy {i}: " if len(policies) > 1 else ""
             raise PolicyTaskError(f"{where}{exc}") from None
     seeds = _resolve_seeds(episodes, seed, seeds)
-    max_steps = _time_limit(spec)
+    limit = _time_limit(spec)  # also checks that the id is registered
+    max_steps = limit if max_steps is None else _positive_int(max_steps, "max_steps")
     if max_batch is not None and operator.index(max_batch) < 1:
         raise ValueError(f"max_batch must be a positive int, got {max_batch!r}")
     if backend not in BACKENDS:
@@ -262,6 +269,16 @@ def _resolve_seeds(episodes, seed, seeds) -> list[int]:
         raise ValueError(f"episodes must be >= 0, got {episodes}")
     seed = operator.index(seed)
     return list(range(seed, seed + episodes))
+
+
+def _positive_int(value, name: str) -> int:
+    if not isinstance(value, bool):
+        try:
+            if operator.index(value) >= 1:
+                return operator.index(value)
+        except TypeError:
+            pass
+    raise ValueError(f"{name} must be a positive int, got {value!r}")
 
 
 def _time_limit(spec: TaskSpec) -> int:
