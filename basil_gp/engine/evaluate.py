@@ -119,8 +119,8 @@ def evaluate(
     seeds = _resolve_seeds(episodes, seed, seeds)
     limit = _time_limit(spec)  # also checks that the id is registered
     max_steps = limit if max_steps is None else _positive_int(max_steps, "max_steps")
-    if max_batch is not None and operator.index(max_batch) < 1:
-        raise ValueError(f"max_batch must be a positive int, got {max_batch!r}")
+    if max_batch is not None:
+        _positive_int(max_batch, "max_batch")
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     compiled = compile_policies(policies)
@@ -218,8 +218,7 @@ def branch_values(
     """
     spec = get_task(task)
     check_policy_fits(policy, spec)
-    if operator.index(stride) < 1:
-        raise ValueError(f"stride must be a positive int, got {stride!r}")
+    _positive_int(stride, "stride")
     kernel = branch_kernel(spec)
     _compiled_ready("numba")  # the branches run compiled only: refuse inexact math here
     from .jit import branch_values_jit
@@ -272,6 +271,7 @@ def _resolve_seeds(episodes, seed, seeds) -> list[int]:
 
 
 def _positive_int(value, name: str) -> int:
+    """``value`` as an int if it is a whole number >= 1 (not a bool), else a ValueError."""
     if not isinstance(value, bool):
         try:
             if operator.index(value) >= 1:
