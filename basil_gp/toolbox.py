@@ -25,8 +25,8 @@ from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 TASK_DEFAULTS: dict[str, dict] = {
     "CartPole-v1": dict(max_rules=2, lam=1.0),
     "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20),
-    # horizon: good episodes end in under 200 steps (99.7 % of the dead-zone policy's);
-    # failing children's, which run to 500, were a quarter of all search steps
+    # horizon: good policies' episodes average about 80 steps, failing children's run to
+    # 500; cut at 200, a generation costs about a quarter less (README, Results)
     "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50, horizon=200),
     # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so more
     # episodes, fewer validation episodes, room for a heuristic's rules (issue 9).
