@@ -17,6 +17,7 @@ D = 4
 f32 = st.floats(width=32, allow_nan=False)  # observations: infinities too
 finite32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
 edge_values = [0.0, -0.0, 0.1, -0.02, 1e-45, -1e-45, 3.4e38, 1.0000001, 0.30000001192092896]
+edge_values32 = [float(np.float32(v)) for v in edge_values]
 
 
 def interpreted(policies, obs, pidx):
@@ -45,7 +46,8 @@ def thresholds(draw, pool):
 @st.composite
 def batches(draw, max_rules=5):
     n = draw(st.integers(1, 30))
-    values = st.one_of(f32, st.sampled_from(edge_values))
+    # as float32 values (Hypothesis refuses elements a float32 array cannot hold exactly)
+    values = st.one_of(f32, st.sampled_from(edge_values32))
     obs = draw(hnp.arrays(np.float32, (n, D), elements=values))
     pool = [float(v) for v in obs.ravel() if np.isfinite(v)]
     policies = []
