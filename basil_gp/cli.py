@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -289,18 +290,22 @@ def run_evolve(args: argparse.Namespace) -> int:
     from .config import RunConfig, load_toml
     from .parallel import WorkerError
     from .runner import default_out_dir, evolve, summary_lines
-    from .tasks import get_task
 
     if args.resume:
         out = Path(args.resume)
         config = RunConfig(env="")
     else:
-        if args.env is None:
-            raise UsageError("give a task id (e.g. 'basil evolve CartPole-v1') or --resume DIR")
         settings = load_toml(args.config) if args.config else {}
         settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
-        config = RunConfig(env=get_task(args.env).id, **settings)
+        settings.update(_task_settings(args))
+        if "env" not in settings:
+            raise UsageError(
+                "give a task id (e.g. 'basil evolve CartPole-v1', or env = ... in --config) "
+                "or --resume DIR"
+            )
+        config = RunConfig(**settings)
         config.check()
+        config.env = config.task().id
         out = Path(args.out) if args.out else default_out_dir(config.env)
     for path in config.init:
         read_policy_text(path)  # fail early on a missing seed file
@@ -459,6 +464,70 @@ def run_render(args: argparse.Namespace) -> int:
 
 # -- the parser ------------------------------------------------------------------------
 
+_TASK_HELP = (
+    "Gymnasium task id, e.g. CartPole-v1, or module:Env-v0 for an env that module "
+    "registers (imported from the current directory or the Python path)"
+)
+
+
+def _add_task_options(p: argparse.ArgumentParser) -> None:
+    """The flags that shape a task beyond its id: ``gymnasium.make`` keyword arguments
+    and the names a policy may use."""
+    p.add_argument(
+        "--env-kwargs",
+        dest="env_kwargs",
+        metavar="JSON",
+        help="keyword arguments for gymnasium.make, as a JSON object: '{\"enable_wind\": true}'",
+    )
+    p.add_argument(
+        "--variables",
+        metavar="NAMES",
+        help="names of the state variables, comma-separated, in order (x,velocity,...)",
+    )
+    p.add_argument(
+        "--actions", metavar="NAMES", help="names of the actions, comma-separated, in order"
+    )
+
+
+def _task_settings(args: argparse.Namespace) -> dict:
+    """The task flags given, as :class:`~basil_gp.config.RunConfig` settings."""
+    settings = {}
+    if getattr(args, "env", None) is not None:
+        settings["env"] = args.env
+    if getattr(args, "env_kwargs", None) is not None:
+        try:
+            kwargs = json.loads(args.env_kwargs)
+        except json.JSONDecodeError as exc:
+            raise UsageError(
+                f"--env-kwargs is not valid JSON ({exc.msg} at column {exc.colno}); "
+                "give an object such as '{\"enable_wind\": true}'"
+            ) from None
+        if not isinstance(kwargs, dict):
+            raise UsageError(
+                f"--env-kwargs must be a JSON object such as '{{\"enable_wind\": true}}', "
+                f"got {args.env_kwargs}"
+            )
+        settings["env_kwargs"] = kwargs
+    for key in ("variables", "actions"):
+        value = getattr(args, key, None)
+        if value is not None:
+            settings[key] = [name.strip() for name in value.split(",")]
+    return settings
+
+
+def _resolve_task(args: argparse.Namespace) -> None:
+    """Replace ``args.env`` by the task's spec, built with the task flags."""
+    from .config import RunConfig
+
+    settings = _task_settings(args)
+    if settings and "env" not in settings:
+        flags = ", ".join(f"--{k.replace('_', '-')}" for k in settings)
+        raise UsageError(f"{flags} shape a task: give it with --env ENV")
+    if "env" in settings:
+        config = RunConfig(**settings)
+        config.check()
+        args.env = config.task()
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``basil`` command.
@@ -475,7 +544,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("evolve", help="evolve a policy for a Gymnasium task")
-    p.add_argument("env", nargs="?", help="Gymnasium task id, e.g. CartPole-v1")
+    p.add_argument("env", nargs="?", help=_TASK_HELP)
+    _add_task_options(p)
     p.add_argument("--rules", type=int, help="exact number of rules K")
     p.add_argument("--max-rules", dest="max_rules", type=int, help="at most K rules")
     p.add_argument(
@@ -563,6 +633,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("eval", help="evaluate a policy on held-out episodes")
     p.add_argument("file")
     p.add_argument("--env", required=True, help="Gymnasium task id, e.g. CartPole-v1")
+    _add_task_options(p)
     p.add_argument("--episodes", type=int, default=1000, help="number of episodes (1000)")
     p.add_argument("--seed", type=int, default=1_000_000, help="seed of episode 0 (1000000)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -571,10 +642,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("verify", help="check a policy file: round trip, task fit, lints")
     p.add_argument("file", help="policy file in the basil-gp language")
     p.add_argument("--env", help="Gymnasium task id: allows names and checks the policy fits")
+    _add_task_options(p)
 
     p = sub.add_parser("simplify", help="print the simplified canonical text of a policy")
     p.add_argument("file")
     p.add_argument("--env", help="Gymnasium task id (for names)")
+    _add_task_options(p)
     p.add_argument("--names", action="store_true", help="print variables and actions by name")
     p.add_argument(
         "--prune-unused",
@@ -589,10 +662,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file")
     p.add_argument("--format", choices=("python", "json", "markdown"), default="python")
     p.add_argument("--env", help="Gymnasium task id (for names)")
+    _add_task_options(p)
 
     p = sub.add_parser("explain", help="trace one episode: state, rule fired, action, reward")
     p.add_argument("file")
     p.add_argument("--env", required=True, help="Gymnasium task id, e.g. CartPole-v1")
+    _add_task_options(p)
     p.add_argument("--seed", type=int, default=0, help="seed of reset (0)")
     p.add_argument("--steps", type=int, help="stop after N steps (the whole episode)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
@@ -600,6 +675,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("render", help="an animated GIF of one episode, the firing rule lit")
     p.add_argument("file")
     p.add_argument("--env", required=True, help="Gymnasium task id, e.g. CartPole-v1")
+    _add_task_options(p)
     p.add_argument("--out", default="episode.gif", help="GIF to write (episode.gif)")
     p.add_argument("--seed", type=int, default=0, help="seed of reset (0)")
     p.add_argument("--steps", type=int, help="stop after N steps (the whole episode)")
@@ -625,7 +701,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return 2
+    if "" not in sys.path and os.getcwd() not in sys.path:
+        # as 'python -m' does: a task's module (my_envs:MyCar-v0) imports from here
+        sys.path.insert(0, os.getcwd())
     try:
+        if args.command not in ("evolve", "show"):
+            _resolve_task(args)
         return _COMMANDS[args.command](args)
     except BasilError as exc:
         print(f"basil {args.command}: error: {exc}", file=sys.stderr)

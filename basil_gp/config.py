@@ -24,6 +24,9 @@ class RunConfig:
     """
 
     env: str = ""
+    env_kwargs: dict = field(default_factory=dict)
+    variables: list[str] | None = None
+    actions: list[str] | None = None
     rules: int | None = None
     max_rules: int | None = None
     max_predicates: int | None = None
@@ -50,6 +53,23 @@ class RunConfig:
     checkpoint_every: int = 10
     workers: int = 1
     dask: str | None = None
+
+    def task(self):
+        """The run's :class:`~basil_gp.TaskSpec`: the env id with its ``gymnasium.make``
+        keyword arguments and the names of its variables and actions.
+
+        Example:
+            >>> RunConfig(env="CartPole-v1", actions=["left", "right"]).task().action_names
+            ('left', 'right')
+        """
+        from .tasks import get_task
+
+        return get_task(
+            self.env,
+            env_kwargs=self.env_kwargs or None,
+            obs_names=self.variables,
+            action_names=self.actions,
+        )
 
     def n_elites(self) -> int:
         """K: the configured elites, else the paper's top 25 % of the population."""
@@ -126,9 +146,20 @@ class RunConfig:
             )
         if self.rules is not None and self.max_rules is not None:
             raise ConfigError("give either rules (an exact count) or max_rules, not both")
+        if not isinstance(self.env_kwargs, dict):
+            raise ConfigError(
+                f"env_kwargs must be a table of gymnasium.make keyword arguments "
+                f"(env_kwargs = {{ enable_wind = true }}), got {self.env_kwargs!r}"
+            )
+        for key in ("variables", "actions"):
+            names = getattr(self, key)
+            if names is not None and (
+                not isinstance(names, list) or not all(isinstance(n, str) for n in names)
+            ):
+                raise ConfigError(f"{key} must be a list of names, got {names!r}")
 
 
-_ALIASES = {"lambda": "lam", "max-rules": "max_rules"}
+_ALIASES = {"lambda": "lam", "max-rules": "max_rules", "env-kwargs": "env_kwargs"}
 
 
 def load_toml(path: str | Path) -> dict:

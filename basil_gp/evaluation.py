@@ -9,6 +9,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -102,7 +103,8 @@ test_seeds.__test__ = False  # not a pytest test
 
 def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
     """Evaluate one chunk: ``(task, policies, seeds, behaviour, max_batch, max_steps)``
-    (``max_steps``: the episodes' time limit, ``None`` for the task's own).
+    (``max_steps``: the episodes' time limit, ``None`` for the task's own), optionally
+    followed by the ``backend`` of :func:`~basil_gp.evaluate`.
 
     Returns the returns ``[P, E]`` and, when asked for, the mean of each state variable
     over every visited state ``[P, D]``. A module-level function, so it pickles.
@@ -120,8 +122,9 @@ def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
     """
     from .engine import evaluate
 
-    task, policies, seeds, behaviour, max_batch, max_steps = job
-    run = dict(seeds=seeds, max_batch=max_batch, max_steps=max_steps)
+    task, policies, seeds, behaviour, max_batch, max_steps, *backend = job
+    run = dict(seeds=seeds, max_batch=max_batch, max_steps=max_steps,
+               backend=backend[0] if backend else "auto")
     if not behaviour:
         return evaluate(policies, task, **run), None
     details = evaluate(policies, task, **run, details=True)
@@ -158,7 +161,7 @@ class Evaluator:
     """Sets the fitness of policies from batched rollouts.
 
     Attributes:
-        task: the task id.
+        task: the task (an id or a :class:`~basil_gp.TaskSpec`; it travels to workers).
         lam: λ, the penalty per predicate.
         behaviour: also record each policy's mean visited state (for descriptors).
         chunk_size: policies per batched rollout (0: the whole population at once).
@@ -168,6 +171,7 @@ class Evaluator:
             search time goes on tasks whose good episodes are short (Acrobot-v1); its
             fitness is then a mean return over truncated episodes. :meth:`returns`
             keeps the task's limit unless told otherwise.
+        backend: how episodes run (:func:`~basil_gp.evaluate`'s ``backend``).
 
     Example:
         >>> from basil_gp import parse
@@ -180,12 +184,13 @@ class Evaluator:
         (40.75, 4)
     """
 
-    task: str
+    task: Any
     lam: float = 1.0
     behaviour: bool = False
     chunk_size: int = 0
     max_batch: int | None = None
     horizon: int | None = None
+    backend: str = "auto"
 
     def fitness(self, mean_return: float, policy: Policy) -> float:
         """Mean return − λ · predicates."""
@@ -209,7 +214,8 @@ class Evaluator:
         size = self.chunk_size or max(len(plain), 1)
         seeds = np.asarray(seeds, dtype=np.int64)
         jobs = [
-            (self.task, plain[i : i + size], seeds, behaviour, self.max_batch, max_steps)
+            (self.task, plain[i : i + size], seeds, behaviour, self.max_batch, max_steps,
+             self.backend)
             for i in range(0, len(plain), size)
         ]
         results = list(map(rollout_chunk, jobs))

@@ -179,13 +179,11 @@ def trace(policy: Policy, task: str | TaskSpec, seed: int = 0, steps: int | None
         >>> t.episode_return, len(t.steps), t.steps[0].rule, t.steps[0].action_name
         (500.0, 500, None, 'push_left')
     """
-    import gymnasium as gym
-
     spec = get_task(task)
     check_policy_fits(policy, spec)
     if steps is not None and steps < 0:
         raise ValueError(f"steps must be at least 0 (or None), got {steps}")
-    env = gym.make(spec.id)
+    env = spec.make_env()
     try:
         return run_episode(env, policy, spec, seed=seed, steps=steps)
     finally:

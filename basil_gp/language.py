@@ -196,13 +196,19 @@ class _ToPolicy(Transformer):
             hint = f"did you mean {_quote_list(close)}? " if close else ""
             hint += f"{spec.id} names its {kind}s: {', '.join(known)}"
         elif kind == "variable":
-            where = f"{spec.id} has no variable names" if spec else "without a task"
-            hint = f"{where}, write variables as s[0], s[1], ...; with a task (--env) "
-            hint += "documented names such as pole_angle work too"
+            if spec:
+                hint = f"{spec.id} has no variable names: write variables as s[0], s[1], "
+                hint += "..., or name them (--variables a,b,... or obs_names=[...])"
+            else:
+                hint = "without a task, write variables as s[0], s[1], ...; with a task "
+                hint += "(--env) documented names such as pole_angle work too"
         else:
-            where = f"{spec.id} has no action names" if spec else "without a task"
-            hint = f"{where}, write actions as integers 0, 1, ...; with a task (--env) "
-            hint += "documented names such as push_right work too"
+            if spec:
+                hint = f"{spec.id} has no action names: write actions as integers 0, 1, "
+                hint += "..., or name them (--actions a,b,... or action_names=[...])"
+            else:
+                hint = "without a task, write actions as integers 0, 1, ...; with a task "
+                hint += "(--env) documented names such as push_right work too"
         raise _error(self._text, token.line, token.column, f"unknown {kind} name '{token}'", hint)
 
 

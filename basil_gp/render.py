@@ -164,7 +164,6 @@ def render_gif(
         (3, True)
     """
     modules = _require_render_deps()
-    import gymnasium as gym
 
     spec = get_task(task)
     check_policy_fits(policy, spec)
@@ -174,7 +173,7 @@ def render_gif(
         raise ValueError(f"steps must be at least 0 (or None), got {steps}")
     panel = _Panel(modules, policy, spec, int(seed), int(height))
     frames = []
-    env = gym.make(spec.id, render_mode="rgb_array")
+    env = spec.make_env(render_mode="rgb_array")
     pending: list[tuple] = []  # the newest frame waits: the last one is labelled at the end
 
     def grab(k: int, env, rule: int | None, reward: float) -> None:

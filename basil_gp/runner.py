@@ -9,6 +9,7 @@ import csv
 import io
 import json
 import pickle
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,7 +28,6 @@ from .io import write_atomic
 from .language import unparse
 from .parallel import chunk_size_for, n_workers
 from .policy import Policy
-from .tasks import get_task
 from .toolbox import make_toolbox
 from .verify import simplify
 
@@ -84,14 +84,17 @@ class RunResult:
 
 
 def default_out_dir(env: str) -> Path:
-    """``runs/<env>-<timestamp>``.
+    """``runs/<env>-<timestamp>`` (a module-qualified id without its module).
 
     Example:
         >>> out = default_out_dir("CartPole-v1")
         >>> out.parent, out.name.startswith("CartPole-v1-")
         (PosixPath('runs'), True)
+        >>> default_out_dir("my_envs:MyCar-v0").name.startswith("MyCar-v0-")
+        True
     """
-    return Path("runs") / f"{env}-{time.strftime('%Y%m%d-%H%M%S')}"
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", env.rpartition(":")[2].replace("/", "-"))
+    return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
 def evolve(
@@ -132,7 +135,7 @@ def evolve(
         _claim(out, config)
         state = None
     config.check()
-    spec = get_task(config.env)
+    spec = config.task()
     _check_improve(config, spec)
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
     toolbox = make_toolbox(
@@ -371,7 +374,7 @@ def write_artefacts(result: RunResult) -> None:
     """
     from . import plots
 
-    out, spec = result.out, get_task(result.config.env)
+    out, spec = result.out, result.config.task()
     write_atomic(out / "best.basil", unparse(result.best))
     result.archive.save(out / "archive.json")
     write_atomic(out / "logbook.csv", logbook_csv(result.logbook))
@@ -422,7 +425,7 @@ def summary_lines(result: RunResult) -> list[str]:
         search        5 generations in 0.6 s
         written to    runs/demo/
     """
-    spec = get_task(result.config.env)
+    spec = result.config.task()
     best = result.best
     solved = spec.reward_threshold is not None and result.test_mean >= spec.reward_threshold
     return [
@@ -476,7 +479,7 @@ def report_markdown(result: RunResult) -> str:
         >>> "| held-out test return | 500.00 ± 0.00 (2 episodes) |" in report
         True
     """
-    spec = get_task(result.config.env)
+    spec = result.config.task()
     cfg = {k: v for k, v in result.config.to_dict().items() if v not in (None, [], "")}
     rows = "\n".join(f"| `{k}` | `{v}` |" for k, v in cfg.items())
     best = result.best

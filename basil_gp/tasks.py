@@ -1,14 +1,23 @@
 """What basil-gp knows about a task: spaces, names, limits and threshold sets.
 
-The table of names is plain data; Gymnasium is imported only when a spec is built.
+A task is a Gymnasium id (``"CartPole-v1"``), a module-qualified id whose module
+registers the environment on import (``"my_envs:MyCar-v0"``, Gymnasium's convention),
+either with ``gymnasium.make`` keyword arguments, or a zero-argument callable that
+returns an environment. The table of names is plain data; Gymnasium is imported only
+when a spec is built.
 """
 
 from __future__ import annotations
 
 import difflib
 import functools
+import importlib
+import keyword
 import math
-from dataclasses import dataclass
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -83,7 +92,8 @@ class TaskSpec:
     """Everything the language, the engine and the operators need to know of a task.
 
     Attributes:
-        id: the Gymnasium id, e.g. ``"CartPole-v1"``.
+        id: the Gymnasium id, e.g. ``"CartPole-v1"`` or ``"my_envs:MyCar-v0"`` (for a
+            callable task, its name).
         obs_dim: number of state variables.
         n_actions: number of discrete actions.
         obs_low, obs_high: observation bounds (may be infinite).
@@ -92,6 +102,9 @@ class TaskSpec:
         max_episode_steps: the time limit, or ``None``.
         max_return: the best possible return where one is known (CartPole-v1: 500).
         ranges: per variable ``(low, high, step)`` of its useful range, or ``None``.
+        env_kwargs: keyword arguments for ``gymnasium.make``, as sorted ``(key, value)``
+            pairs.
+        factory: for a callable task, the zero-argument callable that makes the env.
 
     Example:
         >>> spec = get_task("CartPole-v1")
@@ -112,6 +125,48 @@ class TaskSpec:
     max_episode_steps: int | None = None
     max_return: float | None = None
     ranges: tuple[tuple[float, float, float], ...] | None = None
+    env_kwargs: tuple[tuple[str, Any], ...] = field(default=(), hash=False)
+    factory: Callable[[], Any] | None = field(default=None, hash=False)
+
+    @property
+    def is_custom(self) -> bool:
+        """Whether the env is not exactly a registered id as registered (keyword
+        arguments, a callable): such a task never runs on a native kernel."""
+        return self.factory is not None or bool(self.env_kwargs)
+
+    def make_env(self, *, max_episode_steps: int | None = None, render_mode: str | None = None):
+        """A new environment of this task (a Gymnasium ``Env``).
+
+        Args:
+            max_episode_steps: a time limit replacing the task's own.
+            render_mode: passed to ``gymnasium.make`` (a callable task's env must have
+                been made with it).
+
+        Example:
+            >>> env = get_task("CartPole-v1").make_env(max_episode_steps=10)
+            >>> env.spec.max_episode_steps
+            10
+        """
+        import gymnasium as gym
+
+        if self.factory is None:
+            kwargs = dict(self.env_kwargs)
+            if max_episode_steps is not None:
+                kwargs["max_episode_steps"] = max_episode_steps
+            if render_mode is not None:
+                kwargs["render_mode"] = render_mode
+            return gym.make(self.id, **kwargs)
+        env = _call_factory(self.factory, self.id)
+        if render_mode is not None and getattr(env, "render_mode", None) != render_mode:
+            env.close()
+            raise TaskError(
+                f"{self.id} was made without render_mode={render_mode!r}; make the env "
+                f"with it in your callable to draw it"
+            )
+        limit = max_episode_steps or self.max_episode_steps
+        if limit is not None and _time_limit_of(env) != limit:
+            env = gym.wrappers.TimeLimit(env, max_episode_steps=int(limit))
+        return env
 
     def variable_name(self, dim: int) -> str:
         """The documented name of variable ``dim``, else ``s[dim]``."""
@@ -126,73 +181,246 @@ class TaskSpec:
         return str(action)
 
 
-def get_task(task: str | TaskSpec) -> TaskSpec:
-    """The :class:`TaskSpec` of a Gymnasium id (cached); a spec passes through.
+def get_task(
+    task: str | TaskSpec | Callable[[], Any],
+    *,
+    env_kwargs: Mapping[str, Any] | None = None,
+    obs_names: Sequence[str] | None = None,
+    action_names: Sequence[str] | None = None,
+    max_episode_steps: int | None = None,
+    name: str | None = None,
+) -> TaskSpec:
+    """The :class:`TaskSpec` of a task; a spec passes through (with any overrides).
+
+    Args:
+        task: a Gymnasium id, a module-qualified id (``"my_envs:MyCar-v0"``: the module
+            is imported first, as ``gymnasium.make`` does), a spec, or a zero-argument
+            callable that returns an env.
+        env_kwargs: keyword arguments for ``gymnasium.make`` (``{"enable_wind": True}``).
+        obs_names, action_names: the names a policy may use for the state variables
+            and the actions (replacing the documented ones).
+        max_episode_steps: the time limit (a callable task's env without one needs it).
+        name: a callable task's name in messages and reports.
 
     Raises:
-        TaskError: an unknown id (with close matches), or spaces basil-gp does not
-            support (it needs a flat ``Box`` observation and a ``Discrete`` action).
+        TaskError: an unknown id (with close matches), a module that cannot be
+            imported, or spaces basil-gp does not support (it needs a flat ``Box``
+            observation and a ``Discrete`` action space numbered from 0).
 
     Example:
         >>> get_task("MountainCar-v0").reward_threshold
         -110.0
+        >>> spec = get_task("CartPole-v1", action_names=["left", "right"])
+        >>> spec.action_name(1), spec.obs_names[0]
+        ('right', 'cart_position')
     """
     if isinstance(task, TaskSpec):
-        return task
-    if not isinstance(task, str):
-        raise TaskError(f"a task is a Gymnasium id such as 'CartPole-v1', got {task!r}")
-    return _spec_for(task)
+        spec = task
+    elif isinstance(task, str):
+        kwargs = _check_kwargs(env_kwargs)
+        spec = _spec_for(task) if not kwargs else _spec_with_kwargs(task, kwargs)
+    elif callable(task):
+        spec = _spec_for_factory(task, name, max_episode_steps)
+    else:
+        raise TaskError(
+            "a task is a Gymnasium id such as 'CartPole-v1', 'module:Env-v0' or a "
+            f"callable that returns an env, got {task!r}"
+        )
+    changes: dict[str, Any] = {}
+    if env_kwargs and not isinstance(task, str):
+        raise TaskError("env_kwargs apply to a Gymnasium id, not to a spec or a callable")
+    if obs_names is not None:
+        changes["obs_names"] = _check_names(obs_names, spec.obs_dim, "state variable", spec.id)
+    if action_names is not None:
+        changes["action_names"] = _check_names(action_names, spec.n_actions, "action", spec.id)
+    if max_episode_steps is not None and spec.factory is None:
+        changes["max_episode_steps"] = _check_limit(max_episode_steps)
+    return replace(spec, **changes) if changes else spec
 
 
 @functools.cache
 def _spec_for(task_id: str) -> TaskSpec:
+    return _build_spec(task_id, ())
+
+
+_WITH_KWARGS: dict[str, TaskSpec] = {}
+
+
+def _spec_with_kwargs(task_id: str, env_kwargs: tuple[tuple[str, Any], ...]) -> TaskSpec:
+    key = repr((task_id, env_kwargs))  # values may be unhashable (lists, tables)
+    if key not in _WITH_KWARGS:
+        _WITH_KWARGS[key] = _build_spec(task_id, env_kwargs)
+    return _WITH_KWARGS[key]
+
+
+def _build_spec(task_id: str, env_kwargs: tuple[tuple[str, Any], ...]) -> TaskSpec:
     import gymnasium as gym
 
+    gym_spec = registered_spec(task_id)
+    kwargs = dict(env_kwargs)
     try:
-        gym_spec = gym.spec(task_id)
-    except Exception:
-        ids = list(gym.registry.keys())
-        close = difflib.get_close_matches(task_id, ids, n=3, cutoff=0.5)
-        hint = f" Did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-        raise TaskError(f"unknown task id {task_id!r}.{hint}") from None
-    try:
-        env = gym.make(task_id)
+        env = gym.make(task_id, **kwargs)
     except (ImportError, gym.error.DependencyNotInstalled) as exc:
         # Gymnasium's DependencyNotInstalled is not an ImportError
         raise TaskError(_missing_extra_message(task_id, exc)) from None
+    except TypeError as exc:
+        raise TaskError(f"cannot create {task_id!r} with {kwargs}: {exc}") from None
     except Exception as exc:  # pragma: no cover - environment constructors vary
         raise TaskError(f"cannot create {task_id!r}: {exc}") from None
     try:
-        obs_space, act_space = env.observation_space, env.action_space
+        limit = kwargs.get("max_episode_steps", gym_spec.max_episode_steps)
+        return _spec_of_env(env, task_id, gym_spec.reward_threshold, limit, env_kwargs)
     finally:
         env.close()
-    if not isinstance(act_space, gym.spaces.Discrete):
+
+
+def _spec_for_factory(factory: Callable[[], Any], name: str | None, limit: int | None) -> TaskSpec:
+    task_id = name or getattr(factory, "__name__", None) or type(factory).__name__
+    if task_id == "<lambda>":
+        task_id = "custom-env"
+    env = _call_factory(factory, task_id)
+    try:
+        env_spec = getattr(env, "spec", None)
+        threshold = getattr(env_spec, "reward_threshold", None)
+        limit = _check_limit(limit) if limit is not None else _time_limit_of(env)
+        spec = _spec_of_env(env, task_id, threshold, limit, ())
+    finally:
+        env.close()
+    return replace(spec, factory=factory)
+
+
+def _call_factory(factory: Callable[[], Any], task_id: str):
+    try:
+        env = factory()
+    except Exception as exc:
+        raise TaskError(f"the callable for task {task_id!r} failed: {exc}") from None
+    if not (hasattr(env, "reset") and hasattr(env, "step") and hasattr(env, "action_space")):
         raise TaskError(
-            f"{task_id} has a {type(act_space).__name__} action space; basil-gp supports "
-            "tasks with a Discrete action space and a flat Box observation."
+            f"the callable for task {task_id!r} returned {type(env).__name__}, not a "
+            "Gymnasium env (it needs reset, step, observation_space and action_space)"
         )
+    return env
+
+
+def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
+    import gymnasium as gym
+
+    obs_space, act_space = env.observation_space, env.action_space
+    supported = (
+        "basil-gp supports a flat (1-D) Box observation space and a Discrete action "
+        "space numbered from 0"
+    )
+    if not isinstance(act_space, gym.spaces.Discrete):
+        raise TaskError(f"{task_id} has a {act_space} action space; {supported}.")
     if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
+        raise TaskError(f"{task_id} has a {obs_space} observation space; {supported}.")
+    if int(act_space.start) != 0:
         raise TaskError(
-            f"{task_id} has a {obs_space} observation space; basil-gp supports tasks with a "
-            "flat (1-D) Box observation, not images, and a Discrete action space."
+            f"{task_id} numbers its actions from {act_space.start}; {supported} "
+            "(wrap it in a gymnasium.ActionWrapper that adds the offset)."
         )
     known = _KNOWN.get(task_id, {})
-    n_actions = int(act_space.n)
-    if int(act_space.start) != 0:
-        raise TaskError(f"{task_id} numbers its actions from {act_space.start}; basil-gp needs 0.")
     return TaskSpec(
         id=task_id,
         obs_dim=int(obs_space.shape[0]),
-        n_actions=n_actions,
+        n_actions=int(act_space.n),
         obs_low=tuple(float(x) for x in obs_space.low),
         obs_high=tuple(float(x) for x in obs_space.high),
         obs_names=known.get("obs_names"),
         action_names=known.get("action_names"),
-        reward_threshold=gym_spec.reward_threshold,
-        max_episode_steps=gym_spec.max_episode_steps,
+        reward_threshold=reward_threshold,
+        max_episode_steps=None if limit is None else int(limit),
         max_return=known.get("max_return"),
         ranges=known.get("ranges"),
+        env_kwargs=env_kwargs,
     )
+
+
+def registered_spec(task_id: str):
+    """Gymnasium's ``EnvSpec`` of ``task_id``, importing the module of a
+    ``"module:Env-vN"`` id first (the module registers the env on import).
+
+    Example:
+        >>> registered_spec("CartPole-v1").max_episode_steps
+        500
+    """
+    import gymnasium as gym
+
+    module, _, env_name = task_id.rpartition(":")
+    if module:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise TaskError(
+                f"cannot import module {module!r} of task {task_id!r}: {exc}; the module "
+                "must be importable from the current directory or the Python path, and "
+                "register the env on import (gymnasium.register(...))"
+            ) from None
+        except Exception as exc:
+            raise TaskError(
+                f"importing module {module!r} of task {task_id!r} failed: {exc}"
+            ) from None
+    try:
+        return gym.spec(env_name)
+    except Exception:
+        ids = list(gym.registry.keys())
+        close = difflib.get_close_matches(env_name, ids, n=3, cutoff=0.5)
+        prefix = f"{module}:" if module else ""
+        hint = f" Did you mean {', '.join(repr(prefix + c) for c in close)}?" if close else ""
+        where = f" (module {module!r} was imported but does not register it)" if module else ""
+        raise TaskError(f"unknown task id {task_id!r}{where}.{hint}") from None
+
+
+def _time_limit_of(env) -> int | None:
+    """The time limit an env enforces: its spec's, else a ``TimeLimit`` wrapper's."""
+    limit = getattr(getattr(env, "spec", None), "max_episode_steps", None)
+    while limit is None and env is not None:
+        limit = getattr(env, "_max_episode_steps", None)
+        env = getattr(env, "env", None)
+    return None if limit is None else int(limit)
+
+
+def _check_limit(limit) -> int:
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise TaskError(f"max_episode_steps must be a whole number >= 1, got {limit!r}")
+    return limit
+
+
+def _check_kwargs(env_kwargs: Mapping[str, Any] | None) -> tuple[tuple[str, Any], ...]:
+    if env_kwargs is None:
+        return ()
+    if not isinstance(env_kwargs, Mapping) or not all(isinstance(k, str) for k in env_kwargs):
+        raise TaskError(
+            f"env_kwargs must map argument names to values, such as "
+            f'{{"enable_wind": true}}, got {env_kwargs!r}'
+        )
+    return tuple(sorted(env_kwargs.items()))
+
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_RESERVED = {"if", "elif", "else", "then", "and", "s"}
+
+
+def _check_names(names: Sequence[str], count: int, kind: str, task_id: str) -> tuple[str, ...]:
+    """``names`` as a tuple, if they can name ``count`` things in a policy."""
+    if isinstance(names, str):
+        names = [n.strip() for n in names.split(",")]
+    names = tuple(names)
+    if len(names) != count:
+        raise TaskError(
+            f"{task_id} has {count} {kind}s, but {len(names)} names were given: "
+            f"{', '.join(map(str, names))}"
+        )
+    for n in names:
+        if not isinstance(n, str) or not _NAME.match(n) or n in _RESERVED or keyword.iskeyword(n):
+            raise TaskError(
+                f"{n!r} cannot name a {kind}: a name is letters, digits and '_', starts "
+                f"with a letter or '_', and is not one of {', '.join(sorted(_RESERVED))}"
+            )
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise TaskError(f"{kind} names must differ; {', '.join(dup)} appears twice")
+    return names
 
 
 def _missing_extra_message(task_id: str, exc: Exception) -> str:
@@ -225,7 +453,7 @@ def threshold_sets(
     high = np.array(spec.obs_high, dtype=float)
     unbounded = ~(np.isfinite(low) & np.isfinite(high) & (high - low < 1e3))
     if unbounded.any():
-        seen_lo, seen_hi = _rollout_range(spec.id, seed=seed, episodes=episodes)
+        seen_lo, seen_hi = _rollout_range(spec, seed=seed, episodes=episodes)
         low = np.where(unbounded, seen_lo, low)
         high = np.where(unbounded, seen_hi, high)
     sets = []
@@ -250,10 +478,8 @@ def _grid(lo: float, hi: float, step: float) -> tuple[float, ...]:
     return tuple(sorted(values))
 
 
-def _rollout_range(task_id: str, *, seed: int, episodes: int) -> tuple[np.ndarray, np.ndarray]:
-    import gymnasium as gym
-
-    env = gym.make(task_id)
+def _rollout_range(spec: TaskSpec, *, seed: int, episodes: int) -> tuple[np.ndarray, np.ndarray]:
+    env = spec.make_env()
     env.action_space.seed(seed)
     states = []
     try:

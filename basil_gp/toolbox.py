@@ -11,7 +11,7 @@ from deap import base, tools
 
 from .archive import MapElites
 from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
-from .engine.evaluate import branch_kernel
+from .engine.evaluate import BACKENDS, branch_kernel
 from .errors import ConfigError, TaskError
 from .evaluation import Evaluator, confirm_seeds, search_seeds, validation_seeds
 from .improve import improve
@@ -58,10 +58,11 @@ BASE_DEFAULTS = dict(
     max_batch=None,
     target=None,
     improve_every=0,
+    backend="auto",
 )
 
 
-def task_defaults(task: str | TaskSpec) -> dict:
+def task_defaults(task) -> dict:
     """The default configuration for ``task`` (base defaults plus the task's own).
 
     Example:
@@ -92,7 +93,7 @@ def sel_tournament(individuals: Sequence[Policy], k: int, rng: random.Random, to
 
 
 def make_toolbox(
-    task: str | TaskSpec, *, seed: int | None = None, map: Callable | None = None, **config
+    task, *, seed: int | None = None, map: Callable | None = None, **config
 ) -> base.Toolbox:
     """A DEAP toolbox for evolving rule-list policies on ``task``.
 
@@ -105,7 +106,9 @@ def make_toolbox(
     ``config`` and ``target``.
 
     Args:
-        task: a Gymnasium id or a :class:`TaskSpec`.
+        task: a Gymnasium id (``"my_envs:MyCar-v0"`` imports ``my_envs`` first), a
+            :class:`TaskSpec` (:func:`~basil_gp.get_task` adds ``gymnasium.make``
+            keyword arguments and names) or a zero-argument callable returning an env.
         seed: the run's seed; the same seed gives the same run, bit for bit.
         map: a ``map``-like callable for evaluation chunks (default: the builtin).
         **config: any key of :data:`BASE_DEFAULTS` (``n_rules``, ``max_rules``, ``lam``,
@@ -118,6 +121,8 @@ def make_toolbox(
             ``horizon=h``: the episodes that set fitness (``evaluate``,
             ``evaluate_population``) end after ``h`` steps, a failing policy's early;
             validation episodes keep the task's time limit (0: the task's limit).
+            ``backend="gymnasium"``: run even a task with a native kernel on
+            Gymnasium's own environments (the same returns, so the same archive).
 
     Example:
         >>> tb = make_toolbox("CartPole-v1", seed=0)
@@ -159,12 +164,13 @@ def make_toolbox(
     )
     descriptor, bins, ranges = _descriptor(spec, space, cfg)
     evaluator = Evaluator(
-        task=spec.id,
+        task=spec,
         lam=float(cfg["lam"]),
         behaviour=bool(getattr(descriptor, "needs_behaviour", False)),
         chunk_size=int(cfg["chunk_size"]),
         max_batch=cfg["max_batch"],
         horizon=cfg["horizon"] or None,
+        backend=cfg["backend"],
     )
     rng = random.Random(seed)
     weights = {**DEFAULT_WEIGHTS, **(cfg["mutation_weights"] or {})}
@@ -226,6 +232,8 @@ def _check_config(cfg: dict) -> None:
     positive_int("horizon", 0)
     if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
         raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
+    if cfg["backend"] not in BACKENDS:
+        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {cfg['backend']!r}")
     weights = cfg["mutation_weights"] or {}
     bad = set(weights) - set(MUTATIONS)
     if bad:

@@ -18,7 +18,7 @@ from .native import native_kernel, rollout_native
 DEFAULT_EPISODES = 100
 NATIVE_BATCH = 8192  # environments stepped together by a native kernel
 GENERIC_BATCH = 32  # environment copies stepped together on the generic path
-BACKENDS = ("auto", "numba", "numpy")
+BACKENDS = ("auto", "numba", "numpy", "gymnasium")
 
 
 @dataclass(frozen=True)
@@ -84,7 +84,9 @@ def evaluate(
         details: return an :class:`Evaluation` with lengths, observation statistics
             and rule counts instead of the returns alone.
         backend: how the native kernels run: ``"auto"`` (compiled where possible),
-            ``"numba"`` (compiled, or an error) or ``"numpy"``; the returns are the same.
+            ``"numba"`` (compiled, or an error), ``"numpy"``, or ``"gymnasium"`` (no
+            kernel: Gymnasium's own environments, as for any other task); the returns
+            are the same.
         max_steps: the episodes' time limit (default: the task's own): an episode still
             running then is truncated, as by Gymnasium's ``TimeLimit`` wrapper
             (``gymnasium.make(id, max_episode_steps=max_steps)``).
@@ -124,8 +126,8 @@ def evaluate(
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     compiled = compile_policies(policies)
-    kernel = native_kernel(spec.id)
-    if kernel is not None and (spec.obs_dim, spec.n_actions) == (kernel.obs_dim, kernel.n_actions):
+    kernel = _kernel_for(spec) if backend != "gymnasium" else None
+    if kernel is not None:
         if backend != "numpy" and _compiled_ready(backend):
             from .jit import rollout_jit
 
@@ -137,7 +139,7 @@ def evaluate(
             )
     else:
         run = rollout_generic(
-            compiled, spec.id, seeds, max_steps, n_envs=max_batch or GENERIC_BATCH,
+            compiled, spec, seeds, max_steps, n_envs=max_batch or GENERIC_BATCH,
             details=details,
         )
     if not details:
@@ -185,8 +187,8 @@ def branch_kernel(task: str | TaskSpec):
         'AcrobotKernel'
     """
     spec = get_task(task)
-    kernel = native_kernel(spec.id)
-    if kernel is None or (spec.obs_dim, spec.n_actions) != (kernel.obs_dim, kernel.n_actions):
+    kernel = _kernel_for(spec)
+    if kernel is None:
         raise TaskError(
             f"advantage-guided edits need a task with a native kernel "
             f"(CartPole-v1, MountainCar-v0, Acrobot-v1); {spec.id} has none"
@@ -239,7 +241,7 @@ def warm_up(task: str | TaskSpec) -> None:
         >>> warm_up("CartPole-v1")
     """
     spec = get_task(task)
-    if native_kernel(spec.id) is not None:
+    if _kernel_for(spec) is not None:
         evaluate([Policy([], 0)], spec, episodes=1)
 
 
@@ -281,20 +283,19 @@ def _positive_int(value, name: str) -> int:
     raise ValueError(f"{name} must be a positive int, got {value!r}")
 
 
-def _time_limit(spec: TaskSpec) -> int:
-    import gymnasium as gym
+def _kernel_for(spec: TaskSpec):
+    """The native kernel of ``spec``, if it has one that fits its spaces."""
+    kernel = native_kernel(spec)
+    if kernel is None or (spec.obs_dim, spec.n_actions) != (kernel.obs_dim, kernel.n_actions):
+        return None
+    return kernel
 
-    try:
-        registered = gym.spec(spec.id)
-    except Exception:
-        raise TaskError(
-            f"{spec.id!r} is not a registered Gymnasium id; register it with "
-            "gymnasium.register(...) before evaluating on it"
-        ) from None
-    limit = spec.max_episode_steps or registered.max_episode_steps
-    if limit is None:
+
+def _time_limit(spec: TaskSpec) -> int:
+    if spec.max_episode_steps is None:
         raise TaskError(
             f"{spec.id} has no time limit, so an episode may never end; register it with "
-            "max_episode_steps=... or pass a TaskSpec that sets max_episode_steps"
+            "max_episode_steps=..., wrap it in gymnasium.wrappers.TimeLimit, or give "
+            "max_episode_steps to get_task"
         )
-    return int(limit)
+    return int(spec.max_episode_steps)

@@ -6,9 +6,9 @@ the seed of the next queued episode, so every episode starts from
 ``reset(seed=seeds[i])`` exactly as a plain step loop would, whatever the others do.
 Rewards are summed in float64 in step order.
 
-Nothing here holds an environment between calls: a worker process given a task id and
-policies builds its own (the environment factory is a ``functools.partial`` of
-``gymnasium.make``, which pickles).
+Nothing here holds an environment between calls: a worker process given a task and
+policies builds its own (the environment factory is the task's bound ``make_env``,
+which pickles with the task).
 """
 
 from __future__ import annotations
@@ -18,12 +18,13 @@ import functools
 import numpy as np
 
 from ..errors import TaskError
+from ..tasks import TaskSpec, get_task
 from .compiled import CompiledPolicies, PolicyBatch, extend_observations
 from .native import Rollout
 
 
-def make_vector_env(task_id: str, n_envs: int, max_steps: int | None):
-    """A ``SyncVectorEnv`` of ``n_envs`` copies of ``task_id``, autoreset disabled.
+def make_vector_env(task: str | TaskSpec, n_envs: int, max_steps: int | None):
+    """A ``SyncVectorEnv`` of ``n_envs`` copies of ``task``, autoreset disabled.
 
     Example:
         >>> envs = make_vector_env("CartPole-v1", 2, 500)
@@ -40,8 +41,7 @@ def make_vector_env(task_id: str, n_envs: int, max_steps: int | None):
             "the generic evaluation path needs Gymnasium >= 1.1 (AutoresetMode); "
             "upgrade with: pip install -U 'gymnasium>=1.1'"
         ) from None
-    kwargs = {} if max_steps is None else {"max_episode_steps": max_steps}
-    factory = functools.partial(gym.make, task_id, **kwargs)
+    factory = functools.partial(get_task(task).make_env, max_episode_steps=max_steps)
     return gym.vector.SyncVectorEnv(
         [factory] * n_envs, autoreset_mode=AutoresetMode.DISABLED
     )
@@ -49,7 +49,7 @@ def make_vector_env(task_id: str, n_envs: int, max_steps: int | None):
 
 def rollout_generic(
     compiled: CompiledPolicies,
-    task_id: str,
+    task: str | TaskSpec,
     seeds,
     max_steps: int | None,
     *,
@@ -60,7 +60,7 @@ def rollout_generic(
 
     Args:
         compiled: the policies.
-        task_id: a registered id with a flat Box observation and Discrete actions.
+        task: a task with a flat Box observation and Discrete actions.
         seeds: the reset seed of each episode.
         max_steps: the time limit (``None``: the registered one).
         n_envs: copies stepped together (fewer if there are fewer episodes).
@@ -83,12 +83,10 @@ def rollout_generic(
     counts = np.zeros(n_counts, dtype=np.int64)
     actions_of = compiled.action_table().ravel()
     if total == 0:
-        import gymnasium as gym
-
-        d = gym.spec(task_id).make().observation_space.shape[0] if details else 0
+        d = get_task(task).obs_dim if details else 0
         empty = tuple(np.zeros((0, d)) for _ in range(3))
         return _result(returns, lengths, n_pol, n_ep, counts, empty, details)
-    envs = make_vector_env(task_id, n_envs, max_steps)
+    envs = make_vector_env(task, n_envs, max_steps)
     try:
         d = envs.single_observation_space.shape[0]
         obs_dtype = envs.single_observation_space.dtype

@@ -55,11 +55,13 @@ class Rollout:
     rule_counts: np.ndarray | None = None
 
 
-def native_kernel(task_id: str):
-    """The kernel class for ``task_id``, or ``None`` when there is none.
+def native_kernel(task):
+    """The kernel class for ``task`` (an id or a ``TaskSpec``), or ``None`` when there is
+    none.
 
     A kernel is used only while the id is still registered with Gymnasium's own class
-    and no extra arguments (a re-registered id goes the generic way).
+    and no extra arguments (a re-registered id, keyword arguments or a callable task go
+    the generic way).
 
     Example:
         >>> native_kernel("CartPole-v1").__name__, native_kernel("Pendulum-v1")
@@ -67,10 +69,14 @@ def native_kernel(task_id: str):
     """
     import gymnasium as gym
 
-    kernel = KERNELS.get(task_id)
+    if not isinstance(task, str):
+        if task.is_custom:
+            return None
+        task = task.id
+    kernel = KERNELS.get(task)
     if kernel is None:
         return None
-    spec = gym.spec(task_id)
+    spec = gym.spec(task)
     if spec.entry_point != kernel.entry_point or spec.kwargs:
         return None
     return kernel

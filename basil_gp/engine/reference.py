@@ -56,7 +56,7 @@ def reference_episode(policy: Policy, env, seed: int) -> Episode:
     return Episode(ret, len(seen), total / len(seen), seen.min(0), seen.max(0), counts)
 
 
-def reference_returns(policies, task_id: str, seeds) -> np.ndarray:
+def reference_returns(policies, task, seeds) -> np.ndarray:
     """``[P, E]`` returns of the plain step loop (see :func:`reference_episode`).
 
     Example:
@@ -65,9 +65,9 @@ def reference_returns(policies, task_id: str, seeds) -> np.ndarray:
         >>> reference_returns([p], "CartPole-v1", [0, 1])
         array([[41., 51.]])
     """
-    import gymnasium as gym
+    from ..tasks import get_task
 
-    env = gym.make(task_id)
+    env = get_task(task).make_env()
     try:
         return np.array(
             [[reference_episode(p, env, int(s)).ret for s in seeds] for p in policies],
