@@ -135,8 +135,9 @@ class _Scorer:
         self.first = _first_firing(fires, 0)  # [N] the firing rule; len(policy): fallback
         self.after = [_first_firing(fires, i + 1) for i in range(len(policy))]
         q = np.asarray(data.returns, dtype=np.float64)
-        # every stride-th state stands for stride states: sums estimate whole episodes'
-        self.adv = (q - q[np.arange(n), self.actions[self.first]][:, None]) * data.stride
+        # each point stands for the steps around it: sums estimate whole episodes'
+        weight = data.weights()[:, None]
+        self.adv = (q - q[np.arange(n), self.actions[self.first]][:, None]) * weight
         self._reach_cache: tuple = (None, None, None)
 
     # -- the moves -------------------------------------------------------------------
@@ -341,7 +342,9 @@ def improve(
     stale = 0
     for round_ in range(rounds):
         branch, verify = improve_seeds(toolbox.seed, round_, episodes, RACE[-1], key=key)
-        data = branch_values(current, toolbox.spec, branch)
+        data = branch_values(
+            current, toolbox.spec, branch, map=toolbox.map, **branch_settings(toolbox)
+        )
         found = propose(current, data, space, lam, proposals, z=z)
         pool = [current, *(p.policy for p in found)]
         best, margin, returns = _race(pool, verify, toolbox, significance)
@@ -362,6 +365,20 @@ def improve(
         if stale >= patience:
             break
     return current, log
+
+
+def branch_settings(toolbox) -> dict:
+    """The toolbox's branching settings, as :func:`~basil_gp.engine.branch_values`
+    keywords (``branch_points``, ``branch_hold``; the kernels' defaults otherwise)."""
+    cfg = getattr(toolbox, "config", {})
+    settings = {"backend": cfg.get("backend", "auto")}
+    if settings["backend"] != "gymnasium":
+        settings["backend"] = "auto"
+    if cfg.get("branch_points"):
+        settings["max_points"] = cfg["branch_points"]
+    if cfg.get("branch_hold", 1) != 1:
+        settings["hold"] = cfg["branch_hold"]
+    return settings
 
 
 def _race(pool, seeds, toolbox, significance: float):

@@ -20,8 +20,8 @@ import numpy as np
 from . import algorithms
 from .archive import MapElites
 from .config import RunConfig
-from .engine.evaluate import branch_kernel, warm_up
-from .errors import BasilError, ConfigError, TaskError
+from .engine.evaluate import warm_up
+from .errors import BasilError
 from .evaluation import test_seeds
 from .improve import improve
 from .io import write_atomic
@@ -136,7 +136,6 @@ def evolve(
         state = None
     config.check()
     spec = config.task()
-    _check_improve(config, spec)
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
     toolbox = make_toolbox(
         spec, seed=config.seed, map=map, chunk_size=chunk_size, **config.toolbox_settings()
@@ -238,18 +237,6 @@ def evolve(
 DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 50}
 # Rounds of advantage-guided edits of the final policy (basil_gp.improve), where they pay
 DEFAULT_IMPROVE = {"Acrobot-v1": 8}
-
-
-def _check_improve(config: RunConfig, spec) -> None:
-    """Refuse final edits the task cannot have before the search, not after it
-    (``improve_every`` is checked by :func:`~basil_gp.make_toolbox`)."""
-    if config.improve:
-        try:
-            branch_kernel(spec)
-        except TaskError as exc:
-            raise ConfigError(
-                f"--improve {config.improve}: {exc}; drop the option or set it to 0"
-            ) from None
 
 
 def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:

@@ -11,8 +11,8 @@ from deap import base, tools
 
 from .archive import MapElites
 from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
-from .engine.evaluate import BACKENDS, branch_kernel
-from .errors import ConfigError, TaskError
+from .engine.evaluate import BACKENDS
+from .errors import ConfigError
 from .evaluation import Evaluator, confirm_seeds, search_seeds, validation_seeds
 from .improve import improve
 from .language import parse
@@ -58,6 +58,8 @@ BASE_DEFAULTS = dict(
     max_batch=None,
     target=None,
     improve_every=0,
+    branch_points=None,
+    branch_hold=1,
     backend="auto",
 )
 
@@ -121,6 +123,10 @@ def make_toolbox(
             ``horizon=h``: the episodes that set fitness (``evaluate``,
             ``evaluate_population``) end after ``h`` steps, a failing policy's early;
             validation episodes keep the task's time limit (0: the task's limit).
+            ``branch_points=n, branch_hold=h``: the action values behind the edits
+            branch at most ``n`` points of each episode, holding each action ``h``
+            steps (:func:`~basil_gp.engine.branch_values`; the tasks without a
+            native kernel branch by replay, at Gymnasium's speed).
             ``backend="gymnasium"``: run even a task with a native kernel on
             Gymnasium's own environments (the same returns, so the same archive).
 
@@ -143,13 +149,6 @@ def make_toolbox(
     cfg = {**task_defaults(spec), **{k: v for k, v in config.items() if v is not None}}
     seed = 0 if seed is None else int(seed)
     _check_config(cfg)
-    if cfg["improve_every"]:
-        try:
-            branch_kernel(spec)
-        except TaskError as exc:
-            raise ConfigError(
-                f"improve_every={cfg['improve_every']}: {exc}; set it to 0"
-            ) from None
 
     thresholds = cfg["thresholds"] or threshold_sets(spec, n=cfg["n_thresholds"], seed=seed)
     if len(thresholds) != spec.obs_dim:
@@ -230,6 +229,8 @@ def _check_config(cfg: dict) -> None:
     positive_int("confirm", 0)
     positive_int("confirm_episodes")
     positive_int("horizon", 0)
+    positive_int("branch_points")
+    positive_int("branch_hold")
     if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
         raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
     if cfg["backend"] not in BACKENDS:

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from basil_gp import BasilError, ConfigError, TaskError, evaluate, make_toolbox, parse
+from basil_gp import ConfigError, evaluate, make_toolbox, parse
 from basil_gp.config import RunConfig
 from basil_gp.engine import branch_values
 from basil_gp.improve import _Scorer, improve, propose
@@ -56,19 +56,30 @@ gym.register(
 )
 
 
-def test_branch_values_need_a_native_kernel():
-    with pytest.raises(TaskError, match="native kernel"):
-        branch_values(parse("if s[0] > 0 then 1 else 0"), "BasilTestShortCartPole-v0", [0])
+def test_a_task_without_a_native_kernel_branches_in_gymnasium():
+    """A re-registered id has no kernel: its branches replay in Gymnasium's envs and
+    give the brute-force returns."""
+    policy = parse("if s[2] > 0 then 1 else 0")
+    data = branch_values(policy, "BasilTestShortCartPole-v0", [0, 1], stride=5)
+    assert data.exact and (data.step % 5 == 0).all()
+    for n in range(0, len(data.obs), 3):
+        for action in (0, 1):
+            expected = _gym_branch("BasilTestShortCartPole-v0", policy,
+                                   [0, 1][data.episode[n]], data.step[n], action)
+            assert data.returns[n, action] == expected
 
 
-def test_branch_values_refuse_compiled_math_that_is_not_numpys(monkeypatch):
-    """Where the compiled kernels would not give Gymnasium's bits, evaluate falls back to
-    NumPy; branch values have no such fallback, so they say so instead of running."""
+def test_branch_values_fall_back_to_gymnasium_without_exact_compiled_math(monkeypatch):
+    """Where the compiled kernels would not give Gymnasium's bits, branch values replay
+    in Gymnasium's envs instead: the same values."""
     import basil_gp.engine.jit as jit
 
+    policy = parse(POLICIES["CartPole-v1"])
+    expected = branch_values(policy, "CartPole-v1", [0], stride=9)
     monkeypatch.setattr(jit, "jit_ready", lambda: False)
-    with pytest.raises(BasilError, match="compiled kernels need Numba"):
-        branch_values(parse(POLICIES["CartPole-v1"]), "CartPole-v1", [0])
+    fallback = branch_values(policy, "CartPole-v1", [0], stride=9)
+    assert np.array_equal(fallback.returns, expected.returns)
+    assert np.array_equal(fallback.obs, expected.obs)
 
 
 def _actions(policy, obs) -> np.ndarray:
@@ -185,15 +196,25 @@ def test_evolve_applies_the_edits_and_reports_them(tmp_path):
     assert "| advantage-guided edits | none |" in (tmp_path / "off" / "report.md").read_text()
 
 
-def test_edits_on_a_task_without_a_native_kernel_are_refused_before_the_search(tmp_path):
+def test_edits_proposed_from_gymnasiums_branches_are_the_kernels_edits():
+    """Forced through Gymnasium, the branch values are the kernel's, bit for bit, so the
+    edits proposed from them are the same."""
+    tb = make_toolbox("CartPole-v1", seed=0)
+    policy = parse(POLICIES["CartPole-v1"])
+    native = branch_values(policy, "CartPole-v1", range(4), stride=3)
+    generic = branch_values(policy, "CartPole-v1", range(4), stride=3, backend="gymnasium")
+    assert generic.exact
+    found = [propose(policy, data, tb.space, 1.0, 16) for data in (native, generic)]
+    assert [(p.policy, p.gain, p.move) for p in found[0]] == [
+        (p.policy, p.gain, p.move) for p in found[1]
+    ]
+    assert found[0]  # some edits gain
+
+
+def test_edits_run_on_a_task_without_a_native_kernel(tmp_path):
     from basil_gp.runner import evolve
 
-    config = RunConfig(env="BasilTestShortCartPole-v0", improve=2, generations=1)
-    with pytest.raises(ConfigError, match="--improve 2: advantage-guided edits need a task"):
-        evolve(config, tmp_path / "run")
-    assert not (tmp_path / "run" / "checkpoint.pkl").exists()
-
-
-def test_improve_every_on_a_task_without_a_native_kernel_is_refused_by_the_toolbox():
-    with pytest.raises(ConfigError, match="improve_every=3: advantage-guided edits need a task"):
-        make_toolbox("BasilTestShortCartPole-v0", improve_every=3)
+    config = RunConfig(env="BasilTestShortCartPole-v0", improve=1, generations=1, population=10,
+                       validation_episodes=20, test_episodes=10, patience=None)
+    result = evolve(config, tmp_path / "run")
+    assert len(result.edits) == 1 and set(result.edits[0]) >= {"move", "gain", "accepted"}

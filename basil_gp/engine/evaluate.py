@@ -168,6 +168,11 @@ class BranchValues:
         step: ``[N]`` the step of the episode each point is at.
         episodes: how many episodes were run.
         stride: the steps between branch points.
+        weight: ``[N]`` how many of its episode's steps each point stands for
+            (``stride``, or more where a long episode's points were sampled).
+        exact: whether every value is exact (the env replayed deterministically); else
+            they are one-sample estimates.
+        hold: the steps each branch held its action before following the policy.
     """
 
     obs: np.ndarray
@@ -176,37 +181,52 @@ class BranchValues:
     step: np.ndarray
     episodes: int
     stride: int = 1
+    weight: np.ndarray | None = None
+    exact: bool = True
+    hold: int = 1
 
-
-def branch_kernel(task: str | TaskSpec):
-    """The native kernel :func:`branch_values` runs ``task`` on, or a :class:`TaskError`
-    that says it has none (so callers can refuse before they search, not after).
-
-    Example:
-        >>> branch_kernel("Acrobot-v1").__name__
-        'AcrobotKernel'
-    """
-    spec = get_task(task)
-    kernel = _kernel_for(spec)
-    if kernel is None:
-        raise TaskError(
-            f"advantage-guided edits need a task with a native kernel "
-            f"(CartPole-v1, MountainCar-v0, Acrobot-v1); {spec.id} has none"
-        )
-    return kernel
+    def weights(self) -> np.ndarray:
+        """``[N]`` the steps each point stands for (``weight``, else ``stride``)."""
+        if self.weight is not None:
+            return np.asarray(self.weight, dtype=np.float64)
+        return np.full(len(self.obs), float(self.stride))
 
 
 def branch_values(
-    policy: Policy, task: str | TaskSpec, seeds: Sequence[int], *, stride: int = 1
+    policy: Policy,
+    task: str | TaskSpec,
+    seeds: Sequence[int],
+    *,
+    stride: int = 1,
+    max_points: int | None = None,
+    hold: int = 1,
+    backend: str = "auto",
+    map=map,
 ) -> BranchValues:
     """Run ``policy`` on each seed's episode; every ``stride``-th step, branch: take each
-    action once there and follow the policy to the end.
+    action there and follow the policy to the end.
 
-    The tasks with a native kernel are deterministic once reset, so each branch's return
-    is exact: ``returns[n, a] - returns[n, policy's action]`` is the advantage of ``a``
-    at state ``n``. Needs a task with a native kernel (CartPole-v1, MountainCar-v0,
-    Acrobot-v1) and the compiled kernels (Numba, giving NumPy's sin, cos and pow bits on
-    this machine), the only ones that branch.
+    A Gymnasium env reset with a seed is deterministic (the random draws of its
+    ``step`` included), so each branch's return is exact: ``returns[n, a] -
+    returns[n, policy's action]`` is the advantage of ``a`` at state ``n``.
+    CartPole-v1, MountainCar-v0 and Acrobot-v1 branch in their compiled kernels
+    (Numba, giving NumPy's sin, cos and pow bits on this machine); any other task, or
+    ``backend="gymnasium"``, replays each episode's action prefix from its seed in
+    Gymnasium's own envs and branches there (:mod:`basil_gp.engine.branching`), which
+    also checks that the replay is deterministic (else ``exact`` is ``False`` and a
+    :class:`~basil_gp.engine.branching.NotDeterministicWarning` says so).
+
+    Args:
+        policy: the policy.
+        task: the task.
+        seeds: one episode per reset seed.
+        stride: branch at every ``stride``-th step.
+        max_points: at most this many branch points per episode, spread over it (the
+            Gymnasium path; long episodes cost the square of their length otherwise).
+        hold: steps a branch holds its action before the policy takes over (the
+            Gymnasium path; 1: a one-step deviation).
+        backend: ``"auto"``, or ``"gymnasium"`` to branch in Gymnasium's envs.
+        map: a ``map``-like callable for the Gymnasium path's chunks of episodes.
 
     Example:
         >>> from basil_gp import parse
@@ -217,19 +237,34 @@ def branch_values(
         ((41, 2), {41.0})
         >>> b.returns[0].tolist()  # pushing right at the start would have lasted 47
         [41.0, 47.0]
+        >>> g = branch_values(p, "CartPole-v1", [0], backend="gymnasium")
+        >>> bool((g.returns == b.returns).all()), g.exact
+        (True, True)
     """
     spec = get_task(task)
     check_policy_fits(policy, spec)
     _positive_int(stride, "stride")
-    kernel = branch_kernel(spec)
-    _compiled_ready("numba")  # the branches run compiled only: refuse inexact math here
-    from .jit import branch_values_jit
-
+    _positive_int(hold, "hold")
+    if max_points is not None:
+        _positive_int(max_points, "max_points")
+    if backend not in ("auto", "gymnasium"):
+        raise ValueError(f"backend must be 'auto' or 'gymnasium', got {backend!r}")
     seeds = [operator.index(s) for s in seeds]
-    obs, returns, episode, step = branch_values_jit(
-        kernel, compile_policies([policy]), spec.id, seeds, _time_limit(spec), stride
+    kernel = _kernel_for(spec) if backend == "auto" else None
+    if kernel is not None and hold == 1 and max_points is None and _compiled_ready("auto"):
+        from .jit import branch_values_jit
+
+        obs, returns, episode, step = branch_values_jit(
+            kernel, compile_policies([policy]), spec.id, seeds, _time_limit(spec), stride
+        )
+        return BranchValues(obs, returns, episode, step, len(seeds), stride)
+    from .branching import branch_generic
+
+    obs, returns, episode, step, weight, exact = branch_generic(
+        policy, spec, seeds, max_steps=_time_limit(spec), stride=stride,
+        max_points=max_points, hold=hold, map=map,
     )
-    return BranchValues(obs, returns, episode, step, len(seeds), stride)
+    return BranchValues(obs, returns, episode, step, len(seeds), stride, weight, exact, hold)
 
 
 def warm_up(task: str | TaskSpec) -> None:

@@ -14,6 +14,7 @@ which pickles with the task).
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -55,7 +56,9 @@ def rollout_generic(
     *,
     n_envs: int = 32,
     details: bool = False,
-) -> Rollout:
+    prefixes: Sequence[np.ndarray] | None = None,
+    check_steps: np.ndarray | None = None,
+) -> Rollout | tuple[Rollout, np.ndarray]:
     """Run every policy on every seed's episode in a Gymnasium vector environment.
 
     Args:
@@ -65,6 +68,11 @@ def rollout_generic(
         max_steps: the time limit (``None``: the registered one).
         n_envs: copies stepped together (fewer if there are fewer episodes).
         details: also gather observation statistics and rule counts.
+        prefixes: per episode (one policy only), actions taken before the policy takes
+            over: episode ``i`` steps ``prefixes[i]`` first (a replayed prefix and a
+            branch), then follows the policy.
+        check_steps: with ``prefixes``, a step of each episode whose observation is
+            returned too (``[E, D]``), to check that a replay met the recorded state.
 
     Example:
         >>> from basil_gp.policy import Policy, Predicate, Rule
@@ -75,6 +83,16 @@ def rollout_generic(
     """
     n_pol, n_ep = compiled.n_policies, len(seeds)
     total = n_pol * n_ep
+    scripted = prefixes is not None
+    if scripted:
+        if n_pol != 1 or len(prefixes) != n_ep:
+            raise ValueError("prefixes need one policy and one prefix per episode")
+        prefix_len = np.array([len(a) for a in prefixes], dtype=np.int64)
+        script = np.zeros((n_ep, max(int(prefix_len.max(initial=0)), 1)), dtype=np.int64)
+        for i, a in enumerate(prefixes):
+            script[i, : len(a)] = a
+        checks = np.full(n_ep, -1, dtype=np.int64) if check_steps is None else check_steps
+        checked = np.full((n_ep, get_task(task).obs_dim), np.nan)
     n_envs = max(1, min(n_envs, total))
     seeds = [int(s) for s in seeds]
     returns = np.zeros(total)
@@ -85,7 +103,8 @@ def rollout_generic(
     if total == 0:
         d = get_task(task).obs_dim if details else 0
         empty = tuple(np.zeros((0, d)) for _ in range(3))
-        return _result(returns, lengths, n_pol, n_ep, counts, empty, details)
+        result = _result(returns, lengths, n_pol, n_ep, counts, empty, details)
+        return (result, checked) if scripted else result
     envs = make_vector_env(task, n_envs, max_steps)
     try:
         d = envs.single_observation_space.shape[0]
@@ -114,7 +133,17 @@ def rollout_generic(
                 np.minimum(run[1], o, out=run[1], where=active)
                 np.maximum(run[2], o, out=run[2], where=active)
                 counts += np.bincount(flat[active], minlength=n_counts)
-            obs, reward, term, trunc, _ = envs.step(actions_of[flat])
+            chosen = actions_of[flat]
+            if scripted:
+                item = np.where(active, slot, 0)
+                hit = active & (steps == checks[item])
+                if hit.any():
+                    checked[item[hit]] = obs[hit]
+                forced = active & (steps < prefix_len[item])
+                if forced.any():
+                    chosen = np.where(forced, script[item, np.minimum(steps, script.shape[1] - 1)],
+                                      chosen)
+            obs, reward, term, trunc, _ = envs.step(chosen)
             ret += np.where(active, reward, 0.0)
             steps += active
             done = term | trunc
@@ -134,7 +163,8 @@ def rollout_generic(
             batch = None
     finally:
         envs.close()
-    return _result(returns, lengths, n_pol, n_ep, counts, stats, details)
+    result = _result(returns, lengths, n_pol, n_ep, counts, stats, details)
+    return (result, checked) if scripted else result
 
 
 def _running_stats(n_envs: int, d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

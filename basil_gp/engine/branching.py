@@ -1,0 +1,190 @@
+"""Action values on any task, by replaying an episode's action prefix and branching.
+
+A Gymnasium environment reset with a seed is deterministic, the random draws its
+``step`` makes included (``self.np_random`` is seeded by ``reset``), so the return of
+taking action ``a`` at step ``t`` of a policy's episode and following the policy after
+is exact for that seed: reset with the seed, step the episode's first ``t`` actions,
+take ``a``, follow the policy. All branches run together in a Gymnasium vector
+environment (:func:`~basil_gp.engine.generic.rollout_generic` with scripted prefixes).
+Each branch also checks the observation its replay reached at step ``t`` against the
+recorded one; an env that differs is not deterministic, and its values are then
+one-sample estimates (``BranchValues.exact`` is ``False``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from ..policy import Policy
+from ..tasks import TaskSpec, get_task
+from .compiled import compile_policies
+from .generic import rollout_generic
+
+GENERIC_BATCH = 32  # environment copies stepped together
+
+
+class NotDeterministicWarning(UserWarning):
+    """An env's replay from the same seed and actions did not meet the recorded state."""
+
+
+def branch_generic(
+    policy: Policy,
+    task: str | TaskSpec,
+    seeds: Sequence[int],
+    *,
+    max_steps: int,
+    stride: int = 1,
+    max_points: int | None = None,
+    hold: int = 1,
+    n_envs: int = GENERIC_BATCH,
+    map: Callable = map,
+    chunk: int = 1,
+):
+    """The return of every action at the states ``policy`` visits, on Gymnasium's envs.
+
+    Args:
+        policy: the policy followed before and after each branch.
+        task: any task with a flat Box observation and Discrete actions.
+        seeds: one episode per reset seed.
+        max_steps: the episodes' time limit.
+        stride: branch at every ``stride``-th step.
+        max_points: at most this many branch points per episode, spread evenly over it
+            (long episodes are sampled); ``None``: every ``stride``-th step.
+        hold: a branch takes its action for ``hold`` steps before the policy takes
+            over (1: one step, the advantage of a single decision). With ``hold > 1``
+            the policy's own action is branched too, so every value holds its action
+            alike.
+        n_envs: environment copies stepped together.
+        map: a ``map``-like callable; chunks of ``chunk`` episodes are its jobs.
+        chunk: episodes per job.
+
+    Returns:
+        ``(obs [N, D], returns [N, A], episode [N], step [N], weight [N], exact)``:
+        ``returns[n, a]`` is the episode's whole return had it taken ``a`` at point
+        ``n``; ``weight[n]`` how many of the episode's steps point ``n`` stands for.
+    """
+    spec = get_task(task)
+    seeds = [int(s) for s in seeds]
+    jobs = [
+        (policy, spec, seeds[i : i + chunk], max_steps, stride, max_points, hold, n_envs)
+        for i in range(0, len(seeds), max(chunk, 1))
+    ]
+    parts = list(map(branch_job, jobs))
+    d = spec.obs_dim
+    if not parts:
+        empty = np.zeros(0)
+        return (np.zeros((0, d)), np.zeros((0, spec.n_actions)), empty.astype(np.int64),
+                empty.astype(np.int64), empty, True)
+    offsets = np.cumsum([0] + [len(job[2]) for job in jobs])
+    obs = np.concatenate([p[0] for p in parts])
+    returns = np.concatenate([p[1] for p in parts])
+    episode = np.concatenate([p[2] + off for p, off in zip(parts, offsets)])
+    step = np.concatenate([p[3] for p in parts])
+    weight = np.concatenate([p[4] for p in parts])
+    exact = all(p[5] for p in parts)
+    if not exact:
+        warnings.warn(
+            f"{spec.id} is not deterministic once reset: replaying an episode's actions "
+            "from its seed did not reach the same states, so these action values are "
+            "one-sample estimates, not exact",
+            NotDeterministicWarning,
+            stacklevel=2,
+        )
+    return obs, returns, episode, step, weight, exact
+
+
+def branch_job(job: tuple):
+    """Branch values of one chunk of episodes (a module-level function, so it pickles)."""
+    policy, spec, seeds, max_steps, stride, max_points, hold, n_envs = job
+    n_act = spec.n_actions
+    records = [record_episode(policy, spec, seed, max_steps) for seed in seeds]
+    obs_rows, episode, step, weight, own_rows = [], [], [], [], []
+    item_seeds, prefixes, checks, cells = [], [], [], []
+    for e, (obs, actions, rewards) in enumerate(records):
+        points = branch_points(len(actions), stride, max_points)
+        if len(points) == 0:
+            continue
+        base = len(obs_rows)
+        obs_rows.extend(obs[points])
+        episode.extend([e] * len(points))
+        step.extend(points.tolist())
+        every = -(-len(actions) // stride)  # the points without sampling
+        w = stride if len(points) == every else len(actions) / len(points)
+        weight.extend([w] * len(points))
+        total = 0.0
+        for r in rewards:  # in step order, as every rollout sums
+            total += r
+        own_rows.extend((total, int(actions[t])) for t in points)
+        for k, t in enumerate(points):
+            for a in range(n_act):
+                if hold == 1 and a == actions[t]:
+                    continue
+                item_seeds.append(seeds[e])
+                prefixes.append(np.concatenate([actions[:t], np.full(hold, a, np.int64)]))
+                checks.append(t)
+                cells.append((base + k, a))
+    n = len(obs_rows)
+    q = np.zeros((n, n_act))
+    if hold == 1:
+        for row, (total, own) in enumerate(own_rows):
+            q[row, own] = total
+    exact = True
+    if prefixes:
+        compiled = compile_policies([policy])
+        run, reached = rollout_generic(
+            compiled, spec, item_seeds, max_steps, n_envs=n_envs, prefixes=prefixes,
+            check_steps=np.array(checks, dtype=np.int64),
+        )
+        rows, acts = np.array(cells).T
+        q[rows, acts] = run.returns[0]
+        recorded = np.array([records[episode[r]][0][step[r]] for r in rows], dtype=np.float64)
+        exact = bool(np.array_equal(reached, recorded, equal_nan=True))
+    d = spec.obs_dim
+    obs_arr = np.array(obs_rows).reshape(n, d)
+    return (obs_arr, q, np.array(episode, np.int64), np.array(step, np.int64),
+            np.array(weight, np.float64), exact)
+
+
+def record_episode(policy: Policy, spec: TaskSpec, seed: int, max_steps: int):
+    """``(obs [L, D], actions [L], rewards [L])`` of one episode from ``reset(seed=seed)``.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> from basil_gp.tasks import get_task
+        >>> obs, actions, rewards = record_episode(parse("if s[2] > 0 then 1 else 0"),
+        ...                                        get_task("CartPole-v1"), 0, 500)
+        >>> obs.shape, int(actions[0]), float(rewards.sum())
+        ((41, 4), 0, 41.0)
+    """
+    env = spec.make_env(max_episode_steps=max_steps)
+    try:
+        ob, _ = env.reset(seed=int(seed))
+        obs, actions, rewards = [], [], []
+        while True:
+            a = policy.act(ob)
+            obs.append(ob)
+            actions.append(a)
+            ob, reward, terminated, truncated, _ = env.step(a)
+            rewards.append(float(reward))
+            if terminated or truncated:
+                break
+    finally:
+        env.close()
+    return (np.array(obs), np.array(actions, dtype=np.int64), np.array(rewards))
+
+
+def branch_points(length: int, stride: int, max_points: int | None) -> np.ndarray:
+    """The steps of an episode of ``length`` steps that are branched on.
+
+    Example:
+        >>> branch_points(10, 3, None).tolist(), branch_points(1000, 1, 4).tolist()
+        ([0, 3, 6, 9], [0, 333, 666, 999])
+    """
+    points = np.arange(0, length, stride, dtype=np.int64)
+    if max_points is not None and len(points) > max_points:
+        picks = np.linspace(0, len(points) - 1, max_points).round().astype(np.int64)
+        points = points[np.unique(picks)]
+    return points
