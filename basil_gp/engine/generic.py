@@ -1,51 +1,26 @@
-"""Evaluation of any registered Box/Discrete task through Gymnasium's vector API.
+"""Evaluation of any task with a flat Box observation and Discrete actions, on
+Gymnasium's own environments.
 
-A ``gymnasium.vector.SyncVectorEnv`` of ``n_envs`` copies of the task runs with
-autoreset disabled: when an episode ends, that copy alone is reset (``reset_mask``) with
-the seed of the next queued episode, so every episode starts from
-``reset(seed=seeds[i])`` exactly as a plain step loop would, whatever the others do.
-Rewards are summed in float64 in step order.
+``n_envs`` copies of the task step side by side, a queue of (policy, seed) episodes
+feeding them: when an episode ends, that copy alone is reset with the seed of the next
+queued one, so every episode starts from ``reset(seed=seeds[i])`` exactly as a plain
+step loop would, whatever the others do, and a copy with nothing left to run is not
+stepped again. The policies decide for all copies at once (one batched decision a
+step); rewards are summed in float64 in step order.
 
 Nothing here holds an environment between calls: a worker process given a task and
-policies builds its own (the environment factory is the task's bound ``make_env``,
-which pickles with the task).
+policies builds its own (:meth:`~basil_gp.TaskSpec.make_env`; the task pickles).
 """
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import TaskError
 from ..tasks import TaskSpec, get_task
 from .compiled import CompiledPolicies, PolicyBatch, extend_observations
 from .native import Rollout
-
-
-def make_vector_env(task: str | TaskSpec, n_envs: int, max_steps: int | None):
-    """A ``SyncVectorEnv`` of ``n_envs`` copies of ``task``, autoreset disabled.
-
-    Example:
-        >>> envs = make_vector_env("CartPole-v1", 2, 500)
-        >>> envs.num_envs, envs.autoreset_mode.name
-        (2, 'DISABLED')
-        >>> envs.close()
-    """
-    import gymnasium as gym
-
-    try:
-        from gymnasium.vector import AutoresetMode
-    except ImportError:  # pragma: no cover - Gymnasium 1.0
-        raise TaskError(
-            "the generic evaluation path needs Gymnasium >= 1.1 (AutoresetMode); "
-            "upgrade with: pip install -U 'gymnasium>=1.1'"
-        ) from None
-    factory = functools.partial(get_task(task).make_env, max_episode_steps=max_steps)
-    return gym.vector.SyncVectorEnv(
-        [factory] * n_envs, autoreset_mode=AutoresetMode.DISABLED
-    )
 
 
 def rollout_generic(
@@ -59,7 +34,7 @@ def rollout_generic(
     prefixes: Sequence[np.ndarray] | None = None,
     check_steps: np.ndarray | None = None,
 ) -> Rollout | tuple[Rollout, np.ndarray]:
-    """Run every policy on every seed's episode in a Gymnasium vector environment.
+    """Run every policy on every seed's episode in copies of the task's Gymnasium env.
 
     Args:
         compiled: the policies.
@@ -105,30 +80,32 @@ def rollout_generic(
         empty = tuple(np.zeros((0, d)) for _ in range(3))
         result = _result(returns, lengths, n_pol, n_ep, counts, empty, details)
         return (result, checked) if scripted else result
-    envs = make_vector_env(task, n_envs, max_steps)
+    spec = get_task(task)
+    d = spec.obs_dim
+    envs = [spec.make_env(max_episode_steps=max_steps) for _ in range(n_envs)]
     try:
-        d = envs.single_observation_space.shape[0]
-        obs_dtype = envs.single_observation_space.dtype
-        dtype = np.float32 if obs_dtype == np.float32 else np.float64
         stats = (np.zeros((total, d)), np.full((total, d), np.inf), np.full((total, d), -np.inf))
         slot = np.arange(n_envs)  # queue item of each copy; >= total: idle
         next_item = n_envs
         ret = np.zeros(n_envs)
         steps = np.zeros(n_envs, dtype=np.int64)
         run = _running_stats(n_envs, d)
-        obs, _ = envs.reset(seed=[seeds[i % n_ep] for i in slot])
+        # float64: a float32 observation widens exactly, and compares as Policy.act does
+        obs = np.zeros((n_envs, d))
+        for i, env in enumerate(envs):
+            obs[i] = env.reset(seed=seeds[slot[i] % n_ep])[0]
         batch = None
         while True:
             active = slot < total
             if not active.any():
                 break
             if batch is None:
-                batch = PolicyBatch(compiled, np.where(active, slot, 0) // n_ep, d, dtype)
-            ext = extend_observations(np.ascontiguousarray(obs.T, dtype=dtype))
+                batch = PolicyBatch(compiled, np.where(active, slot, 0) // n_ep, d, np.float64)
+            ext = extend_observations(np.ascontiguousarray(obs.T))
             rules = batch.decide(ext)
             flat = batch.rule_base + rules
             if details:
-                o = obs.astype(np.float64).T
+                o = obs.T
                 np.add(run[0], o, out=run[0], where=active)
                 np.minimum(run[1], o, out=run[1], where=active)
                 np.maximum(run[2], o, out=run[2], where=active)
@@ -143,26 +120,30 @@ def rollout_generic(
                 if forced.any():
                     chosen = np.where(forced, script[item, np.minimum(steps, script.shape[1] - 1)],
                                       chosen)
-            obs, reward, term, trunc, _ = envs.step(chosen)
-            ret += np.where(active, reward, 0.0)
-            steps += active
-            done = term | trunc
-            if not done.any():
-                continue
-            for i in np.flatnonzero(done & active):
+            finished = []
+            for i in np.flatnonzero(active):
+                ob, reward, terminated, truncated, _ = envs[i].step(int(chosen[i]))
+                obs[i] = ob
+                ret[i] += float(reward)
+                steps[i] += 1
+                if terminated or truncated:
+                    finished.append(i)
+            for i in finished:
                 item = slot[i]
                 returns[item], lengths[item] = ret[i], steps[i]
                 for total_stat, running in zip(stats, run):
                     total_stat[item] = running[:, i]
+                ret[i], steps[i] = 0.0, 0
+                run[0][:, i], run[1][:, i], run[2][:, i] = 0.0, np.inf, -np.inf
                 slot[i] = next_item
                 next_item += 1
-            ret[done], steps[done] = 0.0, 0
-            run[0][:, done], run[1][:, done], run[2][:, done] = 0.0, np.inf, -np.inf
-            reset_seeds = [seeds[i % n_ep] if i < total else 0 for i in slot]
-            obs, _ = envs.reset(seed=reset_seeds, options={"reset_mask": done})
-            batch = None
+                if slot[i] < total:
+                    obs[i] = envs[i].reset(seed=seeds[slot[i] % n_ep])[0]
+            if finished:
+                batch = None
     finally:
-        envs.close()
+        for env in envs:
+            env.close()
     result = _result(returns, lengths, n_pol, n_ep, counts, stats, details)
     return (result, checked) if scripted else result
 
