@@ -196,48 +196,71 @@ def run_export(args: argparse.Namespace) -> int:
 class Progress:
     """A one-line progress bar on a terminal, plain log lines otherwise, or nothing.
 
+    The estimate of the time left starts with the second generation, so that the
+    first one (a compile of the kernels after an install, say) does not skew it.
+
     Example:
         >>> import io
         >>> stream = io.StringIO()
         >>> progress = Progress(10, "log", stream=stream)
         >>> progress(1, {"return": 40.0, "val": 41.5}, archive=[1, 2])
         >>> stream.getvalue()  # doctest: +ELLIPSIS
-        'gen 1/10  best return 40.00  val 41.50  archive 2  elapsed ...s  eta ≤...s\\n'
+        'gen 1/10  best return 40.00  val 41.50  archive 2  elapsed ...s\\n'
     """
 
     def __init__(self, total: int, mode: str, stream=sys.stderr):
         self.total, self.mode, self.stream = total, mode, stream
         self.start = time.perf_counter()
-        self.first_gen: int | None = None
+        self.first: tuple[int, float] | None = None  # the first generation seen, and when
+        self.last: tuple[int, str] | None = None
+        self.open = False
 
     def __call__(self, gen: int, record: dict, archive) -> None:
         if self.mode == "quiet":
             return
-        if self.first_gen is None:
-            self.first_gen = gen
-        elapsed = time.perf_counter() - self.start
-        done = gen - self.first_gen + 1
-        eta = elapsed / done * (self.total - gen)
+        now = time.perf_counter()
         line = (
             f"gen {gen}/{self.total}  best return {record['return']:.2f}  "
             f"val {record['val']:.2f}  archive {len(archive)}  "
-            f"elapsed {elapsed:.1f}s  eta ≤{eta:.0f}s"
+            f"elapsed {now - self.start:.1f}s"
         )
+        if self.first is None:
+            self.first = (gen, now)
+        elif gen > self.first[0]:
+            per_gen = (now - self.first[1]) / (gen - self.first[0])
+            line += f"  eta ≤{per_gen * max(self.total - gen, 0):.0f}s"
+        self.last = (gen, line)
         if self.mode == "bar":
-            width = 20
-            filled = int(width * gen / self.total)
-            print(
-                f"\r[{'#' * filled}{'.' * (width - filled)}] {line}\033[K",
-                end="",
-                file=self.stream,
-                flush=True,
-            )
+            self._bar(gen, line)
         else:
             print(line, file=self.stream, flush=True)
 
-    def close(self) -> None:
-        if self.mode == "bar":
-            print(file=self.stream)
+    def _bar(self, gen: int, line: str) -> None:
+        width = 20
+        filled = min(width, int(width * gen / max(self.total, 1)))
+        print(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {line}\033[K",
+            end="",
+            file=self.stream,
+            flush=True,
+        )
+        self.open = True
+
+    def note(self, text: str) -> None:
+        """A line of its own (not in quiet mode), e.g. that the kernels compile."""
+        if self.mode != "quiet":
+            print(text, file=self.stream, flush=True)
+
+    def close(self, done: bool = False) -> None:
+        """End the bar's line; ``done``: fill the bar first (a run that stopped early)."""
+        if self.mode == "bar" and self.open:
+            if done and self.last is not None:
+                gen, line = self.last
+                width = 20
+                print(f"\r[{'#' * width}] {line.split('  eta')[0]}  done\033[K", end="",
+                      file=self.stream)
+            print(file=self.stream, flush=True)
+            self.open = False
 
 
 _EVOLVE_KEYS = (
@@ -286,57 +309,95 @@ def run_evolve(args: argparse.Namespace) -> int:
         written to    .../run/
         0
     """
-    from .config import RunConfig, load_toml
     from .parallel import WorkerError
-    from .runner import default_out_dir, evolve, summary_lines
-    from .tasks import get_task
+    from .runner import evolve, summary_lines
 
-    if args.resume:
-        out = Path(args.resume)
-        config = RunConfig(env="")
-    else:
-        if args.env is None:
-            raise UsageError("give a task id (e.g. 'basil evolve CartPole-v1') or --resume DIR")
-        settings = load_toml(args.config) if args.config else {}
-        settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
-        config = RunConfig(env=get_task(args.env).id, **settings)
-        config.check()
-        out = Path(args.out) if args.out else default_out_dir(config.env)
-    for path in config.init:
-        read_policy_text(path)  # fail early on a missing seed file
+    config, out = _evolve_config(args)
     mode = "quiet" if args.quiet else ("bar" if sys.stderr.isatty() else "log")
-    work_map = _make_map(args.workers or config.workers, args.dask or config.dask)
-    progress = None
+    work_map = _make_map(config.workers, config.dask)
+    progress = Progress(config.generations, mode)
     try:
-        if args.resume:
-            from .runner import read_checkpoint
-
-            state = read_checkpoint(out)
-            total = state["config"]["generations"]
-        else:
-            total = config.generations
-        progress = Progress(total, mode)
+        _warm_up(config.env, progress)
         result = evolve(config, out, resume=bool(args.resume), progress=progress, map=work_map)
     except WorkerError as exc:
-        if progress:
-            progress.close()
-        print(f"basil evolve: error: {exc}; resume with 'basil evolve --resume {out}'",
-              file=sys.stderr)
+        progress.close()
+        print(f"basil evolve: error: {exc}; {_resume_hint(out)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        if progress:
-            progress.close()
-        print(
-            f"basil evolve: interrupted; resume with 'basil evolve --resume {out}'", file=sys.stderr
-        )
+        progress.close()
+        print(f"basil evolve: interrupted; {_resume_hint(out)}", file=sys.stderr)
         return 130
     finally:
         close = getattr(work_map, "close", None)
         if close is not None:
             close()
-    progress.close()
+    progress.close(done=True)
     print("\n".join(summary_lines(result)))
     return 0
+
+
+def _warm_up(env: str, progress: Progress, after: float = 1.0) -> None:
+    """Load the compiled kernels, saying so when that takes a while (a compile: once
+    after an install)."""
+    import threading
+
+    from .engine.evaluate import warm_up
+
+    timer = threading.Timer(
+        after,
+        progress.note,
+        ["basil evolve: compiling the engine's kernels (once after an install, ~5 s) ..."],
+    )
+    timer.daemon = True
+    timer.start()
+    try:
+        warm_up(env)
+    finally:
+        timer.cancel()
+
+
+def _resume_hint(out: Path) -> str:
+    from .runner import CONFIG
+
+    if (out / CONFIG).exists():
+        return f"resume with 'basil evolve --resume {out}'"
+    return "nothing was written"
+
+
+def _evolve_config(args: argparse.Namespace):
+    """The run's config and directory, from flags and TOML, or from the run resumed."""
+    from .config import RunConfig, load_toml
+    from .runner import check_out_dir, default_out_dir, resume_config
+    from .tasks import get_task
+
+    settings = load_toml(args.config) if args.config else {}
+    settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
+    env = settings.pop("env", None)
+    if args.env is not None:
+        if env is not None and get_task(env).id != get_task(args.env).id:
+            raise UsageError(f"the task {args.env} differs from the config file's env {env!r}")
+        env = args.env
+    if args.resume:
+        if args.out:
+            raise UsageError("give either --resume DIR or --out DIR, not both")
+        out = Path(args.resume)
+        if env is not None:
+            settings["env"] = get_task(env).id
+        config, applied = resume_config(out, settings)
+        if applied:
+            print(f"basil evolve: resuming {out} with {', '.join(applied)}", file=sys.stderr)
+        return config, out
+    if env is None:
+        raise UsageError("give a task id (e.g. 'basil evolve CartPole-v1') or --resume DIR")
+    if not isinstance(env, str):
+        raise UsageError(f"env must be a task id such as 'CartPole-v1', got {env!r}")
+    config = RunConfig(env=get_task(env).id, **settings)
+    config.check()
+    out = Path(args.out) if args.out else default_out_dir(config.env)
+    check_out_dir(out)
+    for path in config.init:
+        read_policy_text(path)  # fail early on a missing seed file
+    return config, out
 
 
 def _make_map(workers: int | None, dask: str | None):

@@ -8,30 +8,29 @@ from __future__ import annotations
 import csv
 import io
 import json
-import pickle
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from . import algorithms
+from . import algorithms, checkpoint
 from .archive import MapElites
+from .checkpoint import CHECKPOINT, OLD_CHECKPOINT
 from .config import RunConfig
 from .engine.evaluate import branch_kernel, warm_up
-from .errors import BasilError, ConfigError, TaskError
+from .errors import BasilError, ConfigError, PolicyTaskError, TaskError
 from .evaluation import test_seeds
 from .improve import improve
 from .io import write_atomic
 from .language import unparse
 from .parallel import chunk_size_for, n_workers
 from .policy import Policy
-from .tasks import get_task
+from .tasks import check_policy_fits, get_task
 from .toolbox import make_toolbox
 from .verify import simplify
 
-CHECKPOINT = "checkpoint.pkl"
 CONFIG = "config.json"
 
 
@@ -43,7 +42,7 @@ class RunDirError(BasilError):
         >>> read_checkpoint(tempfile.mkdtemp())  # doctest: +ELLIPSIS
         Traceback (most recent call last):
         ...
-        basil_gp.runner.RunDirError: ... holds no checkpoint (checkpoint.pkl); nothing to resume
+        basil_gp.runner.RunDirError: ... holds no checkpoint (checkpoint.json); nothing to resume
     """
 
 
@@ -104,11 +103,16 @@ def evolve(
 ) -> RunResult:
     """Run (or resume) BASIL as ``config`` says, writing everything under ``out``.
 
+    Nothing is written until the run can start (settings, task and seed policies
+    checked); ``out`` must be new, empty or a directory of :func:`resume_config`'s kind.
+
     Args:
-        config: the run's settings.
-        out: the run directory (``config.json``, ``checkpoint.pkl``, artefacts).
-        resume: continue the run whose checkpoint is in ``out``; the result is exactly the
-            one an uninterrupted run with the same seed gives.
+        config: the run's settings; on resume, the run's own config (from
+            :func:`resume_config`), or ``RunConfig(env="")`` for the stored one.
+        out: the run directory (``config.json``, ``checkpoint.json``, artefacts).
+        resume: continue the run whose checkpoint (or, before the first one, whose
+            ``config.json``) is in ``out``; the result is exactly the one an
+            uninterrupted run with the same seed gives.
         progress: ``f(gen, record, archive)`` after every generation.
         map: a map for evaluation chunks (a process pool, Dask); default: in process.
 
@@ -121,16 +125,17 @@ def evolve(
         >>> result.generations, len(result.test_returns)
         (2, 10)
         >>> sorted(path.name for path in out.iterdir())  # doctest: +NORMALIZE_WHITESPACE
-        ['archive.json', 'archive.png', 'best.basil', 'checkpoint.pkl', 'config.json',
+        ['archive.json', 'archive.png', 'best.basil', 'checkpoint.json', 'config.json',
          'logbook.csv', 'progress.png', 'report.md']
     """
     out = Path(out)
+    state = None
     if resume:
-        state = read_checkpoint(out)
-        config = RunConfig(**state["config"])
+        stored, state = load_run(out)
+        config = config if config.env else stored
+        _check_same_run(config, stored, out)
     else:
-        _claim(out, config)
-        state = None
+        check_out_dir(out)
     config.check()
     spec = get_task(config.env)
     _check_improve(config, spec)
@@ -138,80 +143,78 @@ def evolve(
     toolbox = make_toolbox(
         spec, seed=config.seed, map=map, chunk_size=chunk_size, **config.toolbox_settings()
     )
+    patience = config.patience if config.patience is not None else _default_patience(spec)
+    finished = False
     if state is None:
         population = _initial_population(config, toolbox)
         archive, logbook, start = toolbox.archive(), None, 1
         toolbox_elapsed = toolbox_cpu = 0.0
+        if not resume:
+            _claim(out, config)
     else:
-        population, archive, logbook = state["population"], state["archive"], state["logbook"]
-        # a finished run has nothing left to do
-        start = config.generations + 1 if state.get("finished") else state["generation"] + 1
-        toolbox.rng.setstate(state["rng"])
-        toolbox_elapsed = state.get("elapsed", 0.0)
-        toolbox_cpu = state.get("cpu", 0.0)
+        population, archive, logbook = restore_checkpoint(state, toolbox, out)
+        start = state["generation"] + 1
+        finished = state["finished"] and (
+            state.get("stopped", True) or start > config.generations
+        )
+        toolbox_elapsed, toolbox_cpu = state["elapsed"], state["cpu"]
 
     warm_up(spec)  # the compiled kernels load once per process, before the clock starts
     started, cpu_started = time.perf_counter(), time.process_time()
     latest: dict = {}
 
     def snapshot(gen, population, archive, logbook, finished=False) -> dict:
-        return {
-            "format": "basil-gp checkpoint",
-            "version": 1,
-            "config": config.to_dict(),
-            "generation": gen,
-            "population": population,
-            "archive": archive,
-            "logbook": logbook,
-            "rng": toolbox.rng.getstate(),
-            "elapsed": toolbox_elapsed + time.perf_counter() - started,
-            "cpu": toolbox_cpu + time.process_time() - cpu_started,
-            "finished": finished,
-        }
+        return checkpoint.snapshot(
+            config=config.to_dict(),
+            generation=gen,
+            population=population,
+            archive=archive,
+            logbook=logbook,
+            rng=toolbox.rng,
+            elapsed=toolbox_elapsed + time.perf_counter() - started,
+            cpu=toolbox_cpu + time.process_time() - cpu_started,
+            finished=finished,
+        )
 
     def on_generation(gen, population, archive, logbook):
-        # Pickled now: the next generation evaluates this population in place.
-        latest["state"] = pickle.dumps(snapshot(gen, population, archive, logbook))
+        # Taken now, as plain data: the next generation evaluates this population in place.
+        latest["state"] = snapshot(gen, population, archive, logbook)
         latest["population"] = population
         if gen % config.checkpoint_every == 0:
-            write_atomic(out / CHECKPOINT, latest["state"])
+            write_checkpoint(out, latest["state"])
         if progress is not None:
             progress(gen, logbook[-1], archive)
 
-    try:
-        archive, logbook = algorithms.basil(
-            population,
-            toolbox,
-            archive,
-            ngen=config.generations,
-            cxpb=config.cxpb,
-            mutpb=config.mutpb,
-            n_elites=config.n_elites(),
-            verbose=False,
-            target=config.target,
-            patience=config.patience if config.patience is not None else _default_patience(spec),
-            start_gen=start,
-            logbook=logbook,
-            on_generation=on_generation,
-        )
-    except KeyboardInterrupt:
-        if "state" in latest:  # the last complete generation
-            write_atomic(out / CHECKPOINT, latest["state"])
-        raise
+    if not finished:
+        try:
+            archive, logbook = algorithms.basil(
+                population,
+                toolbox,
+                archive,
+                ngen=config.generations,
+                cxpb=config.cxpb,
+                mutpb=config.mutpb,
+                n_elites=config.n_elites(),
+                verbose=False,
+                target=config.target,
+                patience=patience,
+                start_gen=start,
+                logbook=logbook,
+                on_generation=on_generation,
+            )
+        except KeyboardInterrupt:
+            if "state" in latest:  # the last complete generation
+                write_checkpoint(out, latest["state"])
+            raise
     search_time = toolbox_elapsed + time.perf_counter() - started
     search_cpu = toolbox_cpu + time.process_time() - cpu_started
     generations = logbook[-1]["gen"] if len(logbook) else 0
-    final_population = latest.get("population", population)
-    write_atomic(
-        out / CHECKPOINT,
-        pickle.dumps(
-            {
-                **snapshot(generations, final_population, archive, logbook, True),
-                "elapsed": search_time,
-                "cpu": search_cpu,
-            }
-        ),
-    )
+    if not finished:  # a finished run's checkpoint stays as it is
+        final = snapshot(generations, latest.get("population", population), archive, logbook,
+                         True)
+        final.update(elapsed=search_time, cpu=search_cpu,
+                     stopped=_stopped(logbook, toolbox, config, patience))
+        write_checkpoint(out, final)
 
     chosen = algorithms.select_final(archive, toolbox)
     edits_started, edits_cpu = time.perf_counter(), time.process_time()
@@ -230,6 +233,17 @@ def evolve(
     )
     write_artefacts(result)
     return result
+
+
+def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
+    """Whether the search stopped on its target or its patience (not on its last
+    generation): more generations would not continue it."""
+    if not len(logbook):
+        return False
+    target = toolbox.target if config.target is None else config.target
+    _, stale = algorithms._progress_so_far(logbook, toolbox.evaluator.lam)
+    reached = target is not None and logbook[-1]["val"] >= target
+    return bool(reached or (patience is not None and stale >= patience))
 
 
 DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 50}
@@ -302,11 +316,26 @@ def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:
         elite.test = {"mean": float(row.mean()), "std": float(row.std())}
 
 
-def _claim(out: Path, config: RunConfig) -> None:
-    """Make ``out`` this run's directory, refusing one that holds another run."""
+# Settings that may change when a run resumes: they do not change its result.
+RESUMABLE = ("generations", "workers", "dask", "checkpoint_every")
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse an ``--out`` that holds a run, other files, or is not a directory.
+
+    Example:
+        >>> import tempfile
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> _ = (folder / "notes.md").write_text("mine")
+        >>> check_out_dir(folder)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.runner.RunDirError: ... holds files that are not a basil run (notes.md); ...
+    """
     if (out / CONFIG).exists() or (out / CHECKPOINT).exists():
         try:
             held = json.loads((out / CONFIG).read_text(encoding="utf-8"))
+            held = held if isinstance(held, dict) else {}
         except (OSError, ValueError):
             held = {}
         what = f"a {held.get('env', 'different')} run (seed {held.get('seed', '?')})"
@@ -314,37 +343,198 @@ def _claim(out: Path, config: RunConfig) -> None:
             f"{out} already holds {what}; continue it with 'basil evolve --resume {out}' "
             "or choose another --out directory"
         )
-    if out.exists() and not out.is_dir():
+    if out.is_dir():
+        try:
+            names = sorted(p.name for p in out.iterdir())
+        except OSError as exc:
+            raise RunDirError(f"cannot use {out} as the run directory: {exc.strerror}") from None
+        if names:
+            listed = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+            raise RunDirError(
+                f"{out} holds files that are not a basil run ({listed}); a run would "
+                "overwrite them: choose a new or empty --out directory"
+            )
+    elif out.exists() or out.is_symlink():
         raise RunDirError(f"{out} exists and is not a directory; choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    write_atomic(out / CONFIG, json.dumps(config.to_dict(), indent=1) + "\n")
 
 
-def read_checkpoint(out: str | Path) -> dict:
-    """The state in ``out/checkpoint.pkl``, or a :class:`RunDirError` that says why not.
+def _claim(out: Path, config: RunConfig) -> None:
+    """Make ``out`` this run's directory (checked by :func:`check_out_dir`)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(out / CONFIG, json.dumps(config.to_dict(), indent=1) + "\n")
+    except OSError as exc:
+        raise RunDirError(
+            f"cannot create the run directory {out}: {exc.strerror or exc}; choose another --out"
+        ) from None
+
+
+def load_run(out: str | Path) -> tuple[RunConfig, dict | None]:
+    """The config of the run in ``out`` and its checkpoint (``None`` before the first).
+
+    A run killed before its first checkpoint left only ``config.json``: it resumes from
+    generation 0.
+
+    Example:
+        >>> import tempfile
+        >>> load_run(tempfile.mkdtemp())  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.runner.RunDirError: ... holds no basil run (no config.json); nothing to resume
+    """
+    out = Path(out)
+    if (out / CHECKPOINT).exists():
+        state = read_checkpoint(out)
+        return _config_from(state["config"], out / CHECKPOINT), state
+    if (out / OLD_CHECKPOINT).exists():
+        raise RunDirError(
+            f"{out} holds a checkpoint of an older basil-gp ({OLD_CHECKPOINT}), a pickle, which "
+            "basil no longer reads (loading one can run any code); delete it and "
+            f"'basil evolve --resume {out}' starts the run again from generation 0"
+        )
+    if not out.is_dir():
+        raise RunDirError(f"{out} is not a directory; nothing to resume")
+    path = out / CONFIG
+    if not path.exists():
+        raise RunDirError(f"{out} holds no basil run (no {CONFIG}); nothing to resume")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise RunDirError(f"cannot read {path}: {exc}") from None
+    return _config_from(data, path), None
+
+
+def _config_from(data, path: Path) -> RunConfig:
+    if not isinstance(data, dict):
+        raise RunDirError(f"{path} holds no run config")
+    known = {f.name for f in fields(RunConfig)}
+    unknown = sorted(set(data) - known)
+    if unknown or not isinstance(data.get("env"), str) or not data["env"]:
+        raise RunDirError(f"{path} holds no valid run config (keys {', '.join(unknown) or 'env'})")
+    config = RunConfig(**data)
+    try:
+        config.check()
+    except ConfigError as exc:
+        raise RunDirError(f"{path} holds an invalid run config: {exc}") from None
+    return config
+
+
+def resume_config(out: str | Path, flags: dict) -> tuple[RunConfig, list[str]]:
+    """The run's config with the settings of ``flags`` that may change on resume.
+
+    A flag that equals the run's setting is fine; :data:`RESUMABLE` ones (more
+    generations, other workers) are applied; any other is a :class:`ConfigError`.
+
+    Returns:
+        The config and, in words, what changed.
 
     Example:
         >>> import tempfile
         >>> out = Path(tempfile.mkdtemp())
-        >>> _ = (out / CHECKPOINT).write_bytes(b"not a pickle")
+        >>> _claim(out, RunConfig(env="CartPole-v1", generations=5))
+        >>> config, applied = resume_config(out, {"generations": 8, "seed": 0})
+        >>> config.generations, applied
+        (8, ['generations 5 -> 8'])
+        >>> resume_config(out, {"population": 50})  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.errors.ConfigError: population 50 conflicts with the run in ...
+    """
+    stored, state = load_run(out)
+    changes, applied = {}, []
+    for key, value in flags.items():
+        held = getattr(stored, key)
+        if value == held or (key == "init" and list(value) == list(held)):
+            continue
+        if key not in RESUMABLE:
+            allowed = ", ".join("--" + k.replace("_", "-") for k in RESUMABLE)
+            raise ConfigError(
+                f"{key} {value!r} conflicts with the run in {out} ({key} {held!r}); a resumed "
+                f"run keeps its settings; only {allowed} may change"
+            )
+        changes[key] = value
+        applied.append(f"{key} {held!r} -> {value!r}".replace("'", ""))
+    config = replace(stored, **changes)
+    config.check()
+    if state is not None and "generations" in changes:
+        _check_more_generations(config, state, out)
+    return config, applied
+
+
+def _check_more_generations(config: RunConfig, state: dict, out: Path) -> None:
+    reached = state["generation"]
+    if config.generations < reached:
+        raise ConfigError(
+            f"the run in {out} already reached generation {reached}; "
+            f"--generations {config.generations} would undo it"
+        )
+    if state["finished"] and state.get("stopped", True) and config.generations > reached:
+        raise ConfigError(
+            f"the run in {out} stopped at generation {reached} (its target reached or no "
+            "progress for its patience); more generations would not continue it"
+        )
+
+
+def _check_same_run(config: RunConfig, stored: RunConfig, out: Path) -> None:
+    """On resume, ``config`` may differ from the stored one only in :data:`RESUMABLE`."""
+    mine, theirs = config.to_dict(), stored.to_dict()
+    differ = [k for k in mine if mine[k] != theirs[k] and k not in RESUMABLE]
+    if differ:
+        raise ConfigError(
+            f"the config differs from the run in {out} in {', '.join(differ)}; "
+            "a resumed run keeps its settings"
+        )
+
+
+def read_checkpoint(out: str | Path) -> dict:
+    """The state in ``out/checkpoint.json`` (checked), or a :class:`RunDirError`.
+
+    Example:
+        >>> import tempfile
+        >>> out = Path(tempfile.mkdtemp())
+        >>> _ = (out / CHECKPOINT).write_text("not json")
         >>> read_checkpoint(out)  # doctest: +ELLIPSIS
         Traceback (most recent call last):
         ...
-        basil_gp.runner.RunDirError: the checkpoint ... is corrupted (UnpicklingError); ...
+        basil_gp.runner.RunDirError: the checkpoint ... is not valid: it is not JSON (...); ...
     """
     path = Path(out) / CHECKPOINT
     if not path.exists():
         raise RunDirError(f"{out} holds no checkpoint ({CHECKPOINT}); nothing to resume")
     try:
-        state = pickle.loads(path.read_bytes())
-    except Exception as exc:
-        raise RunDirError(
-            f"the checkpoint {path} is corrupted ({type(exc).__name__}); "
-            "delete the directory to start the run again"
-        ) from None
-    if not isinstance(state, dict) or state.get("format") != "basil-gp checkpoint":
-        raise RunDirError(f"{path} is not a basil-gp checkpoint")
-    return state
+        data = path.read_bytes()
+    except OSError as exc:
+        raise RunDirError(f"cannot read the checkpoint {path}: {exc.strerror}") from None
+    try:
+        return checkpoint.decode(data.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _invalid(path, "it is not text") from None
+    except checkpoint.CheckpointError as exc:
+        raise _invalid(path, exc) from None
+
+
+def restore_checkpoint(state: dict, toolbox, out: Path):
+    """Population, archive and logbook of a checkpoint read by :func:`read_checkpoint`."""
+    try:
+        population, archive, logbook = checkpoint.restore(state, toolbox)
+        for policy in [*population, *archive]:
+            check_policy_fits(policy, toolbox.spec)
+    except (checkpoint.CheckpointError, PolicyTaskError) as exc:
+        raise _invalid(out / CHECKPOINT, exc) from None
+    return population, archive, logbook
+
+
+def _invalid(path: Path, exc: Exception | str) -> RunDirError:
+    return RunDirError(
+        f"the checkpoint {path} is not valid: {exc}; the run's other files are intact: move "
+        f"the checkpoint aside and 'basil evolve --resume {path.parent}' starts the run "
+        "again from generation 0"
+    )
+
+
+def write_checkpoint(out: Path, state: dict) -> None:
+    """Write ``state`` to ``out/checkpoint.json`` atomically."""
+    write_atomic(out / CHECKPOINT, checkpoint.encode(state))
 
 
 # -- artefacts ------------------------------------------------------------------------

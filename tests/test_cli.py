@@ -94,7 +94,7 @@ def test_evolve_writes_every_artefact_and_show_reads_them(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "best policy" in out.stdout and "test return" in out.stdout
     for name in ("best.basil", "archive.json", "logbook.csv", "archive.png", "progress.png",
-                 "report.md", "checkpoint.pkl", "config.json"):
+                 "report.md", "checkpoint.json", "config.json"):
         assert (out_dir / name).is_file(), name
     best = bg.parse((out_dir / "best.basil").read_text())
     assert bg.unparse(best) == (out_dir / "best.basil").read_text()
@@ -119,7 +119,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_archive(tmp_path):
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline:
-        if (cut / "checkpoint.pkl").exists() and read_checkpoint(cut)["generation"] >= 4:
+        if (cut / "checkpoint.json").exists() and read_checkpoint(cut)["generation"] >= 4:
             break
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
@@ -147,7 +147,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_archive(tmp_path):
         (["evolve", "CartPole-v1", "--config", "{badkey}"], "unknown key 'populaton'"),
         (["evolve", "CartPole-v1", "--config", "{badvalue}"], "cxpb must be a probability"),
         (["evolve", "CartPole-v1", "--population", "0"], "population must be"),
-        (["evolve", "--resume", "{corrupt}"], "is corrupted"),
+        (["evolve", "--resume", "{corrupt}"], "is not valid"),
         (["evolve", "Pendulum-v1"], "Discrete action space"),
         (["show", "{tmp}"], "holds no archive.json"),
     ],
@@ -168,7 +168,7 @@ def test_user_errors_are_one_message_and_status_2(tmp_path, policy_file, args, w
     files["badkey"].write_text("populaton = 10\n")
     files["badvalue"].write_text("cxpb = 1.5\n")
     files["corrupt"].mkdir()
-    (files["corrupt"] / "checkpoint.pkl").write_bytes(b"\x80\x04garbage")
+    (files["corrupt"] / "checkpoint.json").write_bytes(b"\x80\x04garbage")
     out = basil(*[a.format(**files) for a in args], cwd=tmp_path)
     assert out.returncode == 2, out
     assert "Traceback" not in out.stderr

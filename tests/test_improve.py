@@ -191,7 +191,7 @@ def test_edits_on_a_task_without_a_native_kernel_are_refused_before_the_search(t
     config = RunConfig(env="BasilTestShortCartPole-v0", improve=2, generations=1)
     with pytest.raises(ConfigError, match="--improve 2: advantage-guided edits need a task"):
         evolve(config, tmp_path / "run")
-    assert not (tmp_path / "run" / "checkpoint.pkl").exists()
+    assert not (tmp_path / "run" / "checkpoint.json").exists()
 
 
 def test_improve_every_on_a_task_without_a_native_kernel_is_refused_by_the_toolbox():
