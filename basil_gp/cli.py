@@ -100,6 +100,7 @@ def run_simplify(args: argparse.Namespace) -> int:
             raise UsageError("--prune-unused runs episodes: give the task with --env ENV")
         if args.episodes < 1:
             raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+        _check_seed(args.seed)
         policy, report = prune_unused(policy, args.env, episodes=args.episodes, seed=args.seed)
         print(report.format(), file=sys.stderr)
     print(unparse(simplify(policy), task=args.env, names=args.names), end="")
@@ -129,6 +130,7 @@ def run_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+    _check_seed(args.seed)
     spec = get_task(args.env)
     policy = load_policy(args.file, spec)
     usage = None
@@ -314,7 +316,7 @@ def run_evolve(args: argparse.Namespace) -> int:
 
     config, out = _evolve_config(args)
     mode = "quiet" if args.quiet else ("bar" if sys.stderr.isatty() else "log")
-    work_map = _make_map(config.workers, config.dask)
+    work_map = _make_map(config.workers, config.dask, args.dask_timeout, args.dask_logs)
     progress = Progress(config.generations, mode)
     try:
         _warm_up(config.env, progress)
@@ -400,14 +402,31 @@ def _evolve_config(args: argparse.Namespace):
     return config, out
 
 
-def _make_map(workers: int | None, dask: str | None):
+def _make_map(workers: int | None, dask: str | None, timeout: float = 30.0,
+              logs: bool = False):
     if (workers is None or workers <= 1) and not dask:
         return None
+    if not timeout > 0 or timeout == float("inf"):
+        raise UsageError(f"--dask-timeout must be a number of seconds > 0, got {timeout}")
     try:
         from .parallel import make_map
     except ImportError as exc:  # pragma: no cover
         raise UsageError(f"parallel evaluation is unavailable: {exc}") from None
-    return make_map(workers=workers, dask=dask)
+    if dask and not logs:
+        _quiet_dask_logs()
+    return make_map(workers=workers, dask=dask, timeout=timeout)
+
+
+def _quiet_dask_logs() -> None:
+    """``distributed``'s own logs (tracebacks of a lost connection) off: basil says what
+    went wrong in one message; ``--dask-logs`` keeps them."""
+    import logging
+
+    for name in ("distributed", "asyncio", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    import dask
+
+    dask.config.set({"distributed.logging.distributed": "critical"})
 
 
 @command("show")
@@ -426,29 +445,41 @@ def run_show(args: argparse.Namespace) -> int:
         ... if ... else ...
         0
     """
+    if args.top is not None and args.top < 0:
+        raise UsageError(f"--top must be at least 0, got {args.top}")
     path = Path(args.dir) / "archive.json"
-    if not path.exists():
+    if not path.is_file():
         raise UsageError(
             f"{args.dir} holds no archive.json (is it a 'basil evolve' run directory?)"
         )
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-        elites = sorted(data["elites"], key=lambda e: -e["fitness"])
-    except (ValueError, KeyError, TypeError) as exc:
-        raise UsageError(f"{path} is not a basil-gp archive: {exc}") from None
+        rows = sorted((_show_row(e) for e in data["elites"]), key=lambda row: -row[0])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise UsageError(f"{path} is not a basil-gp archive: {type(exc).__name__}: {exc}") from None
     if args.top is not None:
-        elites = elites[: args.top]
+        rows = rows[: args.top]
     print(f"{'cell':<10} {'rules':>5} {'preds':>5} {'fitness':>10} {'test':>10}  policy")
-    for e in elites:
-        test = e.get("test", {}).get("mean")
-        test_text = f"{test:10.2f}" if test is not None else f"{'-':>10}"
-        one_line = " ".join(e["text"].split())
-        cell = ",".join(str(c) for c in e["cell"])
-        print(
-            f"{cell:<10} {e['rules']:>5} {e['complexity']:>5} {e['fitness']:>10.2f} "
-            f"{test_text}  {one_line}"
-        )
+    for row in rows:
+        print(row[1])
     return 0
+
+
+def _show_row(elite: dict) -> tuple[float, str]:
+    """An elite's fitness and its line in ``basil show``; TypeError for odd fields."""
+    fitness, text = elite["fitness"], elite["text"]
+    if not isinstance(text, str) or isinstance(fitness, bool):
+        raise TypeError(f"an elite's text must be a string, got {text!r:.40}")
+    fitness = float(fitness)
+    test = (elite.get("test") or {}).get("mean")
+    test_text = f"{float(test):10.2f}" if test is not None else f"{'-':>10}"
+    one_line = " ".join(text.split())
+    cell = ",".join(str(int(c)) for c in elite["cell"])
+    line = (
+        f"{cell:<10} {int(elite['rules']):>5} {int(elite['complexity']):>5} {fitness:>10.2f} "
+        f"{test_text}  {one_line}"
+    )
+    return fitness, line
 
 
 # -- explain, render --------------------------------------------------------------------
@@ -457,6 +488,12 @@ def run_show(args: argparse.Namespace) -> int:
 def _check_steps(steps: int | None) -> None:
     if steps is not None and steps < 0:
         raise UsageError(f"--steps must be at least 0, got {steps}")
+
+
+def _check_seed(seed: int) -> None:
+    """Gymnasium's reset seeds are whole numbers >= 0."""
+    if seed < 0:
+        raise UsageError(f"--seed must be at least 0, got {seed}")
 
 
 @command("explain")
@@ -478,6 +515,7 @@ def run_explain(args: argparse.Namespace) -> int:
     from .tasks import get_task
 
     _check_steps(args.steps)
+    _check_seed(args.seed)
     spec = get_task(args.env)
     policy = load_policy(args.file, spec)
     result = trace(policy, spec, seed=args.seed, steps=args.steps)
@@ -506,16 +544,32 @@ def run_render(args: argparse.Namespace) -> int:
     from .tasks import get_task
 
     _check_steps(args.steps)
+    _check_seed(args.seed)
     if args.fps <= 0:
         raise UsageError(f"--fps must be positive, got {args.fps}")
+    _check_gif_path(Path(args.out))
     spec = get_task(args.env)
     policy = load_policy(args.file, spec)
-    result = render_gif(policy, spec, args.out, seed=args.seed, steps=args.steps, fps=args.fps)
+    try:
+        result = render_gif(policy, spec, args.out, seed=args.seed, steps=args.steps, fps=args.fps)
+    except OSError as exc:
+        raise UsageError(f"cannot write {args.out}: {exc.strerror or exc}") from None
     print(
         f"wrote {args.out}: {len(result.steps) + 1} frames, "
         f"{len(result.steps)} steps, return {result.episode_return:g}"
     )
     return 0
+
+
+def _check_gif_path(path: Path) -> None:
+    """Refuse an ``--out`` that cannot take the GIF, before the episode runs."""
+    if path.is_dir():
+        raise UsageError(f"--out {path} is a directory; give a file such as {path / 'x.gif'}")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UsageError(f"--out {path}: {parent} is not a directory")
+            break
 
 
 # -- the parser ------------------------------------------------------------------------
@@ -616,6 +670,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--workers", type=int, help="local worker processes (1)")
     p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, tcp://host:8786")
+    p.add_argument(
+        "--dask-timeout",
+        dest="dask_timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="seconds to wait for the scheduler, or for a worker while none is left (30)",
+    )
+    p.add_argument(
+        "--dask-logs", dest="dask_logs", action="store_true", help="show distributed's own logs"
+    )
     p.add_argument("--config", metavar="FILE.toml", help="settings file (flags override it)")
     p.add_argument("--out", metavar="DIR", help="run directory (runs/<env>-<timestamp>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR")

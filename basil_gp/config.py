@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -114,8 +115,10 @@ class RunConfig:
                 or not 0 <= value <= 1
             ):
                 raise ConfigError(f"{key} must be a probability between 0 and 1, got {value!r}")
-        if self.lam is not None and (not isinstance(self.lam, (int, float)) or self.lam < 0):
-            raise ConfigError(f"lambda must be a number >= 0, got {self.lam!r}")
+        if self.lam is not None and not (_is_number(self.lam) and 0 <= self.lam < math.inf):
+            raise ConfigError(f"lambda must be a finite number >= 0, got {self.lam!r}")
+        self._check_kinds()
+        self._check_episode_limits()
         if self.descriptor not in ("structure", "behaviour"):
             raise ConfigError(
                 f"descriptor must be one of 'structure', 'behaviour', got {self.descriptor!r}"
@@ -126,6 +129,45 @@ class RunConfig:
             )
         if self.rules is not None and self.max_rules is not None:
             raise ConfigError("give either rules (an exact count) or max_rules, not both")
+
+
+    def _check_kinds(self) -> None:
+        """The keys a TOML file could give a value of the wrong kind."""
+        if not isinstance(self.env, str):
+            raise ConfigError(f"env must be a task id such as 'CartPole-v1', got {self.env!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError(f"seed must be a whole number >= 0, got {self.seed!r}")
+        if not isinstance(self.init, list) or not all(isinstance(p, str) for p in self.init):
+            raise ConfigError(f"init must be a list of policy files, got {self.init!r}")
+        if self.target is not None and not (
+            _is_number(self.target) and not math.isnan(self.target) and self.target > -math.inf
+        ):
+            raise ConfigError(f"target must be a number (inf: never stop on it), got "
+                              f"{self.target!r}")
+        if self.dask is not None and not isinstance(self.dask, str):
+            raise ConfigError(f"dask must be a scheduler address, got {self.dask!r}")
+
+    def _check_episode_limits(self) -> None:
+        """Search and confirmation episodes are drawn from 500,000 seeds without repeats;
+        validation ones are 500,000 + i, below the test episodes' 1,000,000."""
+        from .evaluation import SEARCH_SEED_LIMIT
+
+        confirming = self.confirm != 0  # None: the task's default, which may confirm
+        search = (self.episodes or 0) + ((self.confirm_episodes or 20) if confirming else 0)
+        if search > SEARCH_SEED_LIMIT:
+            raise ConfigError(
+                f"episodes (plus confirm_episodes) must be at most {SEARCH_SEED_LIMIT:,}, the "
+                f"search episodes' seeds, got {search:,}"
+            )
+        if (self.validation_episodes or 0) > SEARCH_SEED_LIMIT:
+            raise ConfigError(
+                f"validation_episodes must be at most {SEARCH_SEED_LIMIT:,}, "
+                f"got {self.validation_episodes:,}"
+            )
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 _ALIASES = {"lambda": "lam", "max-rules": "max_rules"}

@@ -49,10 +49,11 @@ class PolicySyntaxError(BasilError, ValueError):
         super().__init__(self._render())
 
     def _render(self) -> str:
-        caret = " " * (self.column - 1) + "^"
+        shown, offset = _window(self.source_line, self.column - 1)
+        caret = " " * offset + "^"
         text = (
             f"line {self.line}, column {self.column}: {self.reason}\n"
-            f"    {self.source_line}\n"
+            f"    {shown}\n"
             f"    {caret}"
         )
         if self.hint:
@@ -64,6 +65,22 @@ class PolicySyntaxError(BasilError, ValueError):
             _rebuild_syntax_error,
             (self.reason, self.line, self.column, self.source_line, self.hint),
         )
+
+
+def _window(line: str, index: int, width: int = 76) -> tuple[str, int]:
+    """At most ``width`` characters of ``line`` around ``index``, and its offset there.
+
+    Example:
+        >>> _window("x" * 200, 150, width=20)
+        ('...xxxxxxxxxxxxxxxxxxxx...', 13)
+    """
+    if len(line) <= width:
+        return line, index
+    start = max(0, min(index - width // 2, len(line) - width))
+    shown = line[start : start + width]
+    prefix = "..." if start > 0 else ""
+    suffix = "..." if start + width < len(line) else ""
+    return prefix + shown + suffix, index - start + len(prefix)
 
 
 def _rebuild_syntax_error(reason, line, column, source_line, hint):

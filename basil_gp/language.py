@@ -21,6 +21,7 @@ _GRAMMAR_PLACES = (
     _HERE / "grammar" / "policy.lark",  # inside an installed wheel
     _HERE.parent / "grammar" / "policy.lark",  # a source checkout / editable install
 )
+MAX_INDEX_DIGITS = 9  # far beyond any task's state or actions; int() refuses 4,300
 _KEYWORDS = {"IF": "if", "ELIF": "elif", "ELSE": "else", "THEN": "then", "AND": "and"}
 
 
@@ -75,6 +76,11 @@ def parse(text: str, task: str | TaskSpec | None = None) -> Policy:
     spec = get_task(task) if task is not None else None
     if not _strip_comments(text).strip():
         raise _error(text, 1, 1, "empty policy", _hint_empty())
+    policy = _fast_parse(text, spec)
+    if policy is not None:
+        if spec is not None:
+            check_policy_fits(policy, spec)
+        return policy
     try:
         tree = _parser().parse(text)
         policy = _ToPolicy(text, spec).transform(tree)
@@ -135,6 +141,130 @@ def format_number(value: float) -> str:
     return repr(float(value))
 
 
+# The fast path: the grammar's tokens (spaces and comments as Lark ignores them) read by
+# one regular expression and a loop; anything it does not take goes to Lark, whose errors
+# say what is wrong.
+_FAST_TOKEN = re.compile(
+    r"(?P<skip>(?:[ \t\f\r\n]+|#[^\n]*)+)"
+    r"|(?P<num>[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)"
+    r"|(?P<word>[A-Za-z_][A-Za-z0-9_]*)"
+    r"|(?P<punct>[\[\]<>])"
+)
+_RESERVED = frozenset(("if", "elif", "else", "then", "and", "s"))
+
+
+class _NotFast(Exception):
+    """The fast path leaves this text to Lark."""
+
+
+def _fast_tokens(text: str) -> list[str]:
+    tokens, pos = [], 0
+    for match in _FAST_TOKEN.finditer(text):
+        if match.start() != pos:
+            raise _NotFast
+        pos = match.end()
+        if match.lastgroup != "skip":
+            tokens.append(match.group())
+    if pos != len(text):
+        raise _NotFast
+    return tokens
+
+
+def _fast_parse(text: str, spec: TaskSpec | None) -> Policy | None:
+    """The policy of ``text`` without Lark (about ten times faster), or ``None`` where
+    the text is not a plain, valid policy: then Lark parses it (and explains the error)."""
+    try:
+        tokens = _fast_tokens(text)
+        return _FastReader(tokens, spec).policy()
+    except (_NotFast, IndexError, ValueError):
+        return None
+
+
+class _FastReader:
+    def __init__(self, tokens: list[str], spec: TaskSpec | None):
+        self.tokens, self.pos, self.spec = tokens, 0, spec
+
+    def take(self) -> str:
+        token = self.tokens[self.pos]
+        self.pos += 1
+        return token
+
+    def expect(self, word: str) -> None:
+        if self.take() != word:
+            raise _NotFast
+
+    def policy(self) -> Policy:
+        self.expect("if")
+        rules = [self.rule()]
+        while True:
+            keyword = self.take()
+            if keyword == "elif":
+                rules.append(self.rule())
+            elif keyword == "else":
+                fallback = self.action()
+                if self.pos != len(self.tokens):
+                    raise _NotFast
+                return Policy(rules, fallback=fallback)
+            else:
+                raise _NotFast
+
+    def rule(self) -> Rule:
+        predicates = [self.predicate()]
+        while True:
+            word = self.take()
+            if word == "and":
+                predicates.append(self.predicate())
+            elif word == "then":
+                return Rule(tuple(predicates), self.action())
+            else:
+                raise _NotFast
+
+    def predicate(self) -> Predicate:
+        word = self.take()
+        if word == "s":
+            self.expect("[")
+            dim = self.index()
+            self.expect("]")
+        else:
+            dim = self.name(word, "variable")
+        op = self.take()
+        if op not in ("<", ">"):
+            raise _NotFast
+        number = self.take()
+        if not (number[0].isdigit() or number[0] in "+-."):
+            raise _NotFast
+        value = float(number)
+        if not math.isfinite(value):
+            raise _NotFast
+        return Predicate(dim, op, value)
+
+    def index(self) -> int:
+        return self._digits(self.take())
+
+    def action(self) -> int:
+        token = self.take()
+        if token[0].isdigit():
+            return self._digits(token)
+        return self.name(token, "action")
+
+    @staticmethod
+    def _digits(token: str) -> int:
+        if not (token.isascii() and token.isdigit()) or len(token) > MAX_INDEX_DIGITS:
+            raise _NotFast
+        return int(token)
+
+    def name(self, word: str, kind: str) -> int:
+        if word in _RESERVED or not (word[0].isalpha() or word[0] == "_"):
+            raise _NotFast
+        spec = self.spec
+        known = None
+        if spec is not None:
+            known = spec.obs_names if kind == "variable" else spec.action_names
+        if not known or word not in known:
+            raise _NotFast
+        return known.index(word)
+
+
 class _ToPolicy(Transformer):
     """Builds the data model bottom-up; the only code that knows the parse tree."""
 
@@ -173,13 +303,24 @@ class _ToPolicy(Transformer):
         return Predicate(dim, str(op), value)
 
     def indexed(self, children):
-        return int(children[0])
+        return self._index(children[0], "state variable")
 
     def named(self, children):
         return self._lookup(children[0], "variable")
 
     def action_index(self, children):
-        return int(children[0])
+        return self._index(children[0], "action")
+
+    def _index(self, token: Token, kind: str) -> int:
+        if len(token) > MAX_INDEX_DIGITS:
+            raise _error(
+                self._text,
+                token.line,
+                token.column,
+                f"the {kind} index {token[:12]}... has {len(token):,} digits",
+                f"{kind}s are numbered 0, 1, 2, ... (at most {MAX_INDEX_DIGITS} digits)",
+            )
+        return int(token)
 
     def action_name(self, children):
         return self._lookup(children[0], "action")

@@ -20,6 +20,8 @@ from __future__ import annotations
 import builtins
 import math
 import multiprocessing
+import re
+import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -41,6 +43,8 @@ __all__ = [
 # two chunks a worker balance the load without paying it often.
 CHUNKS_PER_WORKER = 2
 RESUME_HINT = "the run can be resumed from its last checkpoint"
+# Seconds to wait for a Dask scheduler on connecting, and for a worker while none is left.
+DASK_TIMEOUT = 30.0
 
 
 class WorkerError(BasilError, RuntimeError):
@@ -166,10 +170,15 @@ class DaskMap:
     ``distributed.scheduler.allowed-failures``, 3 by default); ``retries`` also re-runs
     a task that raised. A task that still cannot finish raises :class:`WorkerError`.
 
+    A cluster left with no worker for ``timeout`` seconds (the last one killed, say)
+    stops the call with :class:`WorkerError`, as does a scheduler that went away.
+
     Args:
         client_or_address: a ``distributed.Client``, or a scheduler address such as
             ``"tcp://host:8786"`` (a client is then opened, and closed by :meth:`close`).
         retries: automatic retries of a failed task.
+        timeout: seconds to wait for the scheduler on connecting, and for a worker while
+            none is connected.
 
     Example:
         >>> from distributed import Client, LocalCluster  # doctest: +SKIP
@@ -179,20 +188,29 @@ class DaskMap:
         [1, 2, 3]
     """
 
-    def __init__(self, client_or_address: Any, *, retries: int = 2):
+    def __init__(
+        self, client_or_address: Any, *, retries: int = 2, timeout: float = DASK_TIMEOUT
+    ):
         distributed = _import_distributed()
         if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
             raise ConfigError(f"retries must be an integer >= 0, got {retries!r}")
-        self.retries = retries
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not (
+            0 < timeout < math.inf
+        ):
+            raise ConfigError(f"timeout must be a number of seconds > 0, got {timeout!r}")
+        self.retries, self.timeout = retries, float(timeout)
         if isinstance(client_or_address, str):
+            address = check_address(client_or_address)
             try:
-                self.client = distributed.Client(client_or_address, set_as_default=False)
-            except OSError as exc:
+                self.client = distributed.Client(
+                    address, set_as_default=False, timeout=self.timeout
+                )
+            except (OSError, TimeoutError) as exc:
                 raise WorkerError(
-                    f"cannot reach the Dask scheduler at {client_or_address} ({exc}); start "
-                    f"one with `dask scheduler` and workers with "
-                    f"`dask worker {client_or_address} --nthreads 1`"
-                ) from exc
+                    f"cannot reach the Dask scheduler at {address} within {self.timeout:g} s "
+                    f"({type(exc).__name__}); start one with `dask scheduler` and workers "
+                    f"with `dask worker {address} --nthreads 1`"
+                ) from None
             self._owns_client = True
         elif isinstance(client_or_address, distributed.Client):
             self.client = client_or_address
@@ -216,8 +234,12 @@ class DaskMap:
 
         # Each item travels boxed, so Dask never reads a job as a task or a key.
         calls = [_Call(func, item) for item in iterable]
-        futures = self.client.map(_run_call, calls, pure=False, retries=self.retries)
         try:
+            futures = self.client.map(_run_call, calls, pure=False, retries=self.retries)
+        except (OSError, TimeoutError) as exc:
+            raise self._lost(exc) from None
+        try:
+            self._wait(futures)
             return self.client.gather(futures)
         except KilledWorker as exc:
             self.client.cancel(futures)
@@ -226,15 +248,50 @@ class DaskMap:
                 f"scheduler gave up on it, this generation's results are lost and "
                 f"{RESUME_HINT}"
             ) from exc
-        except (FutureCancelledError, CommClosedError) as exc:
-            self.client.cancel(futures)
-            raise WorkerError(
-                f"the Dask cluster lost this generation's chunks ({type(exc).__name__}: "
-                f"{exc}); check that the scheduler is still running; {RESUME_HINT}"
-            ) from exc
+        except (FutureCancelledError, CommClosedError, OSError, TimeoutError) as exc:
+            self._cancel(futures)
+            raise self._lost(exc) from None
         except BaseException:
-            self.client.cancel(futures)
+            self._cancel(futures)
             raise
+
+    def _wait(self, futures: list) -> None:
+        """Wait for ``futures``; :class:`WorkerError` after ``timeout`` s with no worker."""
+        from distributed import wait
+
+        alone_since = None
+        while True:
+            try:
+                wait(futures, timeout=min(1.0, self.timeout))
+                return
+            except TimeoutError:
+                pass
+            if self.client.status in ("closed", "closing"):
+                raise CommClosedErrorLike("the client lost its scheduler")
+            if self.client.nthreads():
+                alone_since = None
+                continue
+            now = time.monotonic()
+            alone_since = alone_since or now
+            if now - alone_since >= self.timeout:
+                raise WorkerError(
+                    f"the Dask cluster has had no worker for {self.timeout:g} s (the last one "
+                    f"stopped or was killed); start workers with `dask worker "
+                    f"{self.client.scheduler.address} --nthreads 1` (--dask-timeout sets how "
+                    f"long to wait); this generation's results are lost and {RESUME_HINT}"
+                )
+
+    def _cancel(self, futures: list) -> None:
+        try:
+            self.client.cancel(futures)
+        except Exception:  # noqa: BLE001 - a cluster that is gone has nothing to cancel
+            pass
+
+    def _lost(self, exc: BaseException) -> WorkerError:
+        return WorkerError(
+            f"the Dask cluster lost this generation's chunks ({type(exc).__name__}); check "
+            f"that the scheduler is still running; {RESUME_HINT}"
+        )
 
     def close(self) -> None:
         """Close the client if this map opened it (from an address); safe to call twice."""
@@ -248,13 +305,43 @@ class DaskMap:
         self.close()
 
     def __getstate__(self) -> dict:
-        return {"address": self.client.scheduler.address, "retries": self.retries}
+        return {
+            "address": self.client.scheduler.address,
+            "retries": self.retries,
+            "timeout": self.timeout,
+        }
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["address"], retries=state["retries"])
+        self.__init__(state["address"], retries=state["retries"], timeout=state["timeout"])
 
     def __repr__(self) -> str:
         return f"DaskMap({self.client.scheduler.address!r}, retries={self.retries})"
+
+
+class CommClosedErrorLike(OSError):
+    """The client closed under a running call (its scheduler went away)."""
+
+
+def check_address(address: str) -> str:
+    """A scheduler address, checked for its form before any connection is tried.
+
+    Example:
+        >>> check_address("tcp://127.0.0.1:8786"), check_address("host:8786")
+        ('tcp://127.0.0.1:8786', 'host:8786')
+        >>> check_address("not a url")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.errors.ConfigError: 'not a url' is not a Dask scheduler address; ...
+    """
+    if not isinstance(address, str) or not _ADDRESS.fullmatch(address):
+        raise ConfigError(
+            f"{address!r} is not a Dask scheduler address; give one such as "
+            "tcp://host:8786 or tls://host:8786"
+        )
+    return address
+
+
+_ADDRESS = re.compile(r"((tcp|tls|ws|wss|ucx|inproc)://)?(\[[0-9a-fA-F:.]+\]|[\w.-]+)(:\d{1,5})?/?")
 
 
 class _Call:
@@ -276,12 +363,15 @@ def _run_call(call: _Call) -> Any:
     return call.func(call.item)
 
 
-def make_map(workers: int | None = None, dask: Any = None) -> Callable:
+def make_map(
+    workers: int | None = None, dask: Any = None, *, timeout: float = DASK_TIMEOUT
+) -> Callable:
     """The ``map`` for ``--workers N`` or ``--dask ADDRESS``.
 
     Args:
         workers: local processes; ``None`` or 1 gives the builtin ``map`` (no processes).
         dask: a scheduler address (``"tcp://host:8786"``) or a ``distributed.Client``.
+        timeout: the :class:`DaskMap`'s ``timeout``.
 
     Returns:
         ``builtins.map``, a :class:`ProcessPoolMap` or a :class:`DaskMap`; the last two
@@ -300,7 +390,7 @@ def make_map(workers: int | None = None, dask: Any = None) -> Callable:
             "cluster's size is set where its workers are started"
         )
     if dask is not None:
-        return DaskMap(dask)
+        return DaskMap(dask, timeout=timeout)
     if workers is None or workers == 1:
         return builtins.map
     return ProcessPoolMap(workers)
