@@ -375,8 +375,10 @@ def _evolve_config(args: argparse.Namespace):
     settings = load_toml(args.config) if args.config else {}
     settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
     env = settings.pop("env", None)
+    if env is not None and not isinstance(env, str):
+        raise UsageError(f"env must be a task id such as 'CartPole-v1', got {env!r}")
     if args.env is not None:
-        if env is not None and get_task(env).id != get_task(args.env).id:
+        if env is not None and env != args.env and env != get_task(args.env).id:
             raise UsageError(f"the task {args.env} differs from the config file's env {env!r}")
         env = args.env
     if args.resume:
@@ -391,8 +393,6 @@ def _evolve_config(args: argparse.Namespace):
         return config, out
     if env is None:
         raise UsageError("give a task id (e.g. 'basil evolve CartPole-v1') or --resume DIR")
-    if not isinstance(env, str):
-        raise UsageError(f"env must be a task id such as 'CartPole-v1', got {env!r}")
     config = RunConfig(env=get_task(env).id, **settings)
     config.check()
     out = Path(args.out) if args.out else default_out_dir(config.env)

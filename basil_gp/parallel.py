@@ -257,29 +257,31 @@ class DaskMap:
 
     def _wait(self, futures: list) -> None:
         """Wait for ``futures``; :class:`WorkerError` after ``timeout`` s with no worker."""
-        from distributed import wait
-
         alone_since = None
-        while True:
-            try:
-                wait(futures, timeout=min(1.0, self.timeout))
-                return
-            except TimeoutError:
-                pass
-            if self.client.status in ("closed", "closing"):
-                raise CommClosedErrorLike("the client lost its scheduler")
-            if self.client.nthreads():
-                alone_since = None
-                continue
-            now = time.monotonic()
-            alone_since = alone_since or now
-            if now - alone_since >= self.timeout:
-                raise WorkerError(
-                    f"the Dask cluster has had no worker for {self.timeout:g} s (the last one "
-                    f"stopped or was killed); start workers with `dask worker "
-                    f"{self.client.scheduler.address} --nthreads 1` (--dask-timeout sets how "
-                    f"long to wait); this generation's results are lost and {RESUME_HINT}"
-                )
+        for future in futures:
+            while True:
+                try:
+                    future.result(timeout=min(1.0, self.timeout))
+                    break
+                except TimeoutError:
+                    pass
+                if self.client.status in ("closed", "closing"):
+                    raise CommClosedErrorLike("the client lost its scheduler")
+                if self.client.nthreads():
+                    alone_since = None
+                    continue
+                now = time.monotonic()
+                alone_since = alone_since or now
+                if now - alone_since >= self.timeout:
+                    raise self._no_worker()
+
+    def _no_worker(self) -> WorkerError:
+        return WorkerError(
+            f"the Dask cluster has had no worker for {self.timeout:g} s (the last one "
+            f"stopped or was killed); start workers with `dask worker "
+            f"{self.client.scheduler.address} --nthreads 1` (--dask-timeout sets how "
+            f"long to wait); this generation's results are lost and {RESUME_HINT}"
+        )
 
     def _cancel(self, futures: list) -> None:
         try:

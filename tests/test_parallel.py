@@ -222,3 +222,73 @@ def test_chunk_size_for():
     assert chunk_size_for(0, 2) == 0
     with pytest.raises(bg.ConfigError):
         chunk_size_for(200, 0)
+
+
+# --- a cluster that loses its workers or its scheduler --------------------------------
+
+
+def slow(x):
+    import time
+
+    time.sleep(0.3)
+    return x
+
+
+@pytest.fixture
+def small_cluster():
+    with LocalCluster(n_workers=1, processes=False, threads_per_worker=1, protocol="tcp",
+                      dashboard_address=":0", silence_logs=logging.CRITICAL) as local:
+        yield local
+
+
+def test_dask_with_no_worker_stops_within_its_timeout(small_cluster):
+    import time
+
+    small_cluster.scale(0)
+    with Client(small_cluster, set_as_default=False) as c:
+        started = time.monotonic()
+        with pytest.raises(WorkerError, match="no worker for 1 s.*resumed from its last"):
+            DaskMap(c, timeout=1)(abs, [1, -2])
+        assert time.monotonic() - started < 10
+
+
+def test_dask_last_worker_killed_mid_call_is_a_worker_error(small_cluster):
+    import threading
+    import time
+
+    with Client(small_cluster, set_as_default=False) as c:
+        c.wait_for_workers(1, timeout=30)
+        threading.Timer(0.5, small_cluster.scale, [0]).start()
+        started = time.monotonic()
+        with pytest.raises(WorkerError, match="no worker"):
+            DaskMap(c, timeout=1.5)(slow, list(range(20)))
+        assert time.monotonic() - started < 15
+
+
+def test_dask_scheduler_gone_is_one_worker_error():
+    import threading
+    import time
+
+    local = LocalCluster(n_workers=1, processes=False, threads_per_worker=1, protocol="tcp",
+                         dashboard_address=":0", silence_logs=logging.CRITICAL)
+    dmap = DaskMap(local.scheduler_address, timeout=2)
+    threading.Timer(0.5, local.close).start()
+    started = time.monotonic()
+    try:
+        with pytest.raises(WorkerError, match="lost this generation's chunks|no worker"):
+            dmap(slow, list(range(30)))
+        assert time.monotonic() - started < 30
+    finally:
+        dmap.close()
+        local.close()
+
+
+def test_dask_unreachable_scheduler_fails_fast():
+    import time
+
+    started = time.monotonic()
+    with pytest.raises(WorkerError, match="cannot reach the Dask scheduler"):
+        DaskMap("tcp://127.0.0.1:9", timeout=1)
+    assert time.monotonic() - started < 15
+    with pytest.raises(bg.ConfigError, match="not a Dask scheduler address"):
+        DaskMap("not a url")
