@@ -366,10 +366,10 @@ def test_a_megabyte_of_policy_text_parses_in_well_under_two_seconds():
 
     rng = random.Random(0)
     rules = [f"elif s[{rng.randrange(4)}] > {rng.uniform(-1, 1)!r} and s[2] < "
-             f"{rng.uniform(-1, 1)!r} then {rng.randrange(2)}" for _ in range(13_000)]
+             f"{rng.uniform(-1, 1)!r} then {rng.randrange(2)}" for _ in range(15_000)]
     text = "\n".join(["if s[0] > 0 then 1", *rules, "else 0"]) + "\n"
     assert len(text) > 1_000_000
     started = time.perf_counter()
     policy = bg.parse(text, task="CartPole-v1")
     assert time.perf_counter() - started < 2.0  # 1 MB/s at least (about 3 MB/s idle)
-    assert policy.n_rules == 13_001
+    assert policy.n_rules == 15_001
