@@ -101,6 +101,7 @@ def run_simplify(args: argparse.Namespace) -> int:
             raise UsageError("--prune-unused runs episodes: give the task with --env ENV")
         if args.episodes < 1:
             raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+        _check_seed(args.seed)
         policy, report = prune_unused(policy, args.env, episodes=args.episodes, seed=args.seed)
         print(report.format(), file=sys.stderr)
     print(unparse(simplify(policy), task=args.env, names=args.names), end="")
@@ -130,6 +131,7 @@ def run_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UsageError(f"--episodes must be at least 1, got {args.episodes}")
+    _check_seed(args.seed)
     spec = get_task(args.env)
     policy = load_policy(args.file, spec)
     usage = None
@@ -197,48 +199,71 @@ def run_export(args: argparse.Namespace) -> int:
 class Progress:
     """A one-line progress bar on a terminal, plain log lines otherwise, or nothing.
 
+    The estimate of the time left starts with the second generation, so that the
+    first one (a compile of the kernels after an install, say) does not skew it.
+
     Example:
         >>> import io
         >>> stream = io.StringIO()
         >>> progress = Progress(10, "log", stream=stream)
         >>> progress(1, {"return": 40.0, "val": 41.5}, archive=[1, 2])
         >>> stream.getvalue()  # doctest: +ELLIPSIS
-        'gen 1/10  best return 40.00  val 41.50  archive 2  elapsed ...s  eta ≤...s\\n'
+        'gen 1/10  best return 40.00  val 41.50  archive 2  elapsed ...s\\n'
     """
 
     def __init__(self, total: int, mode: str, stream=sys.stderr):
         self.total, self.mode, self.stream = total, mode, stream
         self.start = time.perf_counter()
-        self.first_gen: int | None = None
+        self.first: tuple[int, float] | None = None  # the first generation seen, and when
+        self.last: tuple[int, str] | None = None
+        self.open = False
 
     def __call__(self, gen: int, record: dict, archive) -> None:
         if self.mode == "quiet":
             return
-        if self.first_gen is None:
-            self.first_gen = gen
-        elapsed = time.perf_counter() - self.start
-        done = gen - self.first_gen + 1
-        eta = elapsed / done * (self.total - gen)
+        now = time.perf_counter()
         line = (
             f"gen {gen}/{self.total}  best return {record['return']:.2f}  "
             f"val {record['val']:.2f}  archive {len(archive)}  "
-            f"elapsed {elapsed:.1f}s  eta ≤{eta:.0f}s"
+            f"elapsed {now - self.start:.1f}s"
         )
+        if self.first is None:
+            self.first = (gen, now)
+        elif gen > self.first[0]:
+            per_gen = (now - self.first[1]) / (gen - self.first[0])
+            line += f"  eta ≤{per_gen * max(self.total - gen, 0):.0f}s"
+        self.last = (gen, line)
         if self.mode == "bar":
-            width = 20
-            filled = int(width * gen / self.total)
-            print(
-                f"\r[{'#' * filled}{'.' * (width - filled)}] {line}\033[K",
-                end="",
-                file=self.stream,
-                flush=True,
-            )
+            self._bar(gen, line)
         else:
             print(line, file=self.stream, flush=True)
 
-    def close(self) -> None:
-        if self.mode == "bar":
-            print(file=self.stream)
+    def _bar(self, gen: int, line: str) -> None:
+        width = 20
+        filled = min(width, int(width * gen / max(self.total, 1)))
+        print(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] {line}\033[K",
+            end="",
+            file=self.stream,
+            flush=True,
+        )
+        self.open = True
+
+    def note(self, text: str) -> None:
+        """A line of its own (not in quiet mode), e.g. that the kernels compile."""
+        if self.mode != "quiet":
+            print(text, file=self.stream, flush=True)
+
+    def close(self, done: bool = False) -> None:
+        """End the bar's line; ``done``: fill the bar first (a run that stopped early)."""
+        if self.mode == "bar" and self.open:
+            if done and self.last is not None:
+                gen, line = self.last
+                width = 20
+                print(f"\r[{'#' * width}] {line.split('  eta')[0]}  done\033[K", end="",
+                      file=self.stream)
+            print(file=self.stream, flush=True)
+            self.open = False
 
 
 _EVOLVE_KEYS = (
@@ -287,71 +312,127 @@ def run_evolve(args: argparse.Namespace) -> int:
         written to    .../run/
         0
     """
-    from .config import RunConfig, load_toml
     from .parallel import WorkerError
-    from .runner import default_out_dir, evolve, summary_lines
+    from .runner import evolve, summary_lines
 
-    if args.resume:
-        out = Path(args.resume)
-        config = RunConfig(env="")
-    else:
-        settings = load_toml(args.config) if args.config else {}
-        settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
-        settings.update(_task_settings(args))
-        if "env" not in settings:
-            raise UsageError(
-                "give a task id (e.g. 'basil evolve CartPole-v1', or env = ... in --config) "
-                "or --resume DIR"
-            )
-        config = RunConfig(**settings)
-        config.check()
-        config.env = config.task().id
-        out = Path(args.out) if args.out else default_out_dir(config.env)
-    for path in config.init:
-        read_policy_text(path)  # fail early on a missing seed file
+    config, out = _evolve_config(args)
     mode = "quiet" if args.quiet else ("bar" if sys.stderr.isatty() else "log")
-    work_map = _make_map(args.workers or config.workers, args.dask or config.dask)
-    progress = None
+    work_map = _make_map(config.workers, config.dask, args.dask_timeout, args.dask_logs)
+    progress = Progress(config.generations, mode)
     try:
-        if args.resume:
-            from .runner import read_checkpoint
-
-            state = read_checkpoint(out)
-            total = state["config"]["generations"]
-        else:
-            total = config.generations
-        progress = Progress(total, mode)
+        _warm_up(config.task(), progress)
         result = evolve(config, out, resume=bool(args.resume), progress=progress, map=work_map)
     except WorkerError as exc:
-        if progress:
-            progress.close()
-        print(f"basil evolve: error: {exc}; resume with 'basil evolve --resume {out}'",
-              file=sys.stderr)
+        progress.close()
+        print(f"basil evolve: error: {exc}; {_resume_hint(out)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        if progress:
-            progress.close()
-        print(
-            f"basil evolve: interrupted; resume with 'basil evolve --resume {out}'", file=sys.stderr
-        )
+        progress.close()
+        print(f"basil evolve: interrupted; {_resume_hint(out)}", file=sys.stderr)
         return 130
     finally:
         close = getattr(work_map, "close", None)
         if close is not None:
             close()
-    progress.close()
+    progress.close(done=True)
     print("\n".join(summary_lines(result)))
     return 0
 
 
-def _make_map(workers: int | None, dask: str | None):
+def _warm_up(env, progress: Progress, after: float = 1.0) -> None:
+    """Load the compiled kernels, saying so when that takes a while (a compile: once
+    after an install)."""
+    import threading
+
+    from .engine.evaluate import warm_up
+
+    timer = threading.Timer(
+        after,
+        progress.note,
+        ["basil evolve: compiling the engine's kernels (once after an install, ~5 s) ..."],
+    )
+    timer.daemon = True
+    timer.start()
+    try:
+        warm_up(env)
+    finally:
+        timer.cancel()
+
+
+def _resume_hint(out: Path) -> str:
+    from .runner import CONFIG
+
+    if (out / CONFIG).exists():
+        return f"resume with 'basil evolve --resume {out}'"
+    return "nothing was written"
+
+
+def _evolve_config(args: argparse.Namespace):
+    """The run's config and directory, from flags and TOML, or from the run resumed."""
+    from .config import RunConfig, load_toml
+    from .runner import check_out_dir, default_out_dir, resume_config
+    from .tasks import get_task
+
+    settings = load_toml(args.config) if args.config else {}
+    settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
+    settings.update({k: v for k, v in _task_settings(args).items() if k != "env"})
+    env = settings.pop("env", None)
+    if env is not None and not isinstance(env, str):
+        raise UsageError(f"env must be a task id such as 'CartPole-v1', got {env!r}")
+    if args.env is not None:
+        if env is not None and env != args.env and env != get_task(args.env).id:
+            raise UsageError(f"the task {args.env} differs from the config file's env {env!r}")
+        env = args.env
+    if args.resume:
+        if args.out:
+            raise UsageError("give either --resume DIR or --out DIR, not both")
+        out = Path(args.resume)
+        if env is not None:
+            settings["env"] = get_task(env).id
+        config, applied = resume_config(out, settings)
+        if applied:
+            print(f"basil evolve: resuming {out} with {', '.join(applied)}", file=sys.stderr)
+        return config, out
+    if env is None:
+        raise UsageError(
+            "give a task id (e.g. 'basil evolve CartPole-v1', or env = ... in --config) "
+            "or --resume DIR"
+        )
+    config = RunConfig(env=env, **settings)
+    config.check()
+    config.env = config.task().id
+    out = Path(args.out) if args.out else default_out_dir(config.env)
+    check_out_dir(out)
+    for path in config.init:
+        read_policy_text(path)  # fail early on a missing seed file
+    return config, out
+
+
+def _make_map(workers: int | None, dask: str | None, timeout: float = 30.0,
+              logs: bool = False):
     if (workers is None or workers <= 1) and not dask:
         return None
+    if not timeout > 0 or timeout == float("inf"):
+        raise UsageError(f"--dask-timeout must be a number of seconds > 0, got {timeout}")
     try:
         from .parallel import make_map
     except ImportError as exc:  # pragma: no cover
         raise UsageError(f"parallel evaluation is unavailable: {exc}") from None
-    return make_map(workers=workers, dask=dask)
+    if dask and not logs:
+        _quiet_dask_logs()
+    return make_map(workers=workers, dask=dask, timeout=timeout)
+
+
+def _quiet_dask_logs() -> None:
+    """``distributed``'s own logs (tracebacks of a lost connection) off: basil says what
+    went wrong in one message; ``--dask-logs`` keeps them."""
+    import logging
+
+    for name in ("distributed", "asyncio", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    import dask
+
+    dask.config.set({"distributed.logging.distributed": "critical"})
 
 
 @command("show")
@@ -370,29 +451,41 @@ def run_show(args: argparse.Namespace) -> int:
         ... if ... else ...
         0
     """
+    if args.top is not None and args.top < 0:
+        raise UsageError(f"--top must be at least 0, got {args.top}")
     path = Path(args.dir) / "archive.json"
-    if not path.exists():
+    if not path.is_file():
         raise UsageError(
             f"{args.dir} holds no archive.json (is it a 'basil evolve' run directory?)"
         )
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
-        elites = sorted(data["elites"], key=lambda e: -e["fitness"])
-    except (ValueError, KeyError, TypeError) as exc:
-        raise UsageError(f"{path} is not a basil-gp archive: {exc}") from None
+        rows = sorted((_show_row(e) for e in data["elites"]), key=lambda row: -row[0])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise UsageError(f"{path} is not a basil-gp archive: {type(exc).__name__}: {exc}") from None
     if args.top is not None:
-        elites = elites[: args.top]
+        rows = rows[: args.top]
     print(f"{'cell':<10} {'rules':>5} {'preds':>5} {'fitness':>10} {'test':>10}  policy")
-    for e in elites:
-        test = e.get("test", {}).get("mean")
-        test_text = f"{test:10.2f}" if test is not None else f"{'-':>10}"
-        one_line = " ".join(e["text"].split())
-        cell = ",".join(str(c) for c in e["cell"])
-        print(
-            f"{cell:<10} {e['rules']:>5} {e['complexity']:>5} {e['fitness']:>10.2f} "
-            f"{test_text}  {one_line}"
-        )
+    for row in rows:
+        print(row[1])
     return 0
+
+
+def _show_row(elite: dict) -> tuple[float, str]:
+    """An elite's fitness and its line in ``basil show``; TypeError for odd fields."""
+    fitness, text = elite["fitness"], elite["text"]
+    if not isinstance(text, str) or isinstance(fitness, bool):
+        raise TypeError(f"an elite's text must be a string, got {text!r:.40}")
+    fitness = float(fitness)
+    test = (elite.get("test") or {}).get("mean")
+    test_text = f"{float(test):10.2f}" if test is not None else f"{'-':>10}"
+    one_line = " ".join(text.split())
+    cell = ",".join(str(int(c)) for c in elite["cell"])
+    line = (
+        f"{cell:<10} {int(elite['rules']):>5} {int(elite['complexity']):>5} {fitness:>10.2f} "
+        f"{test_text}  {one_line}"
+    )
+    return fitness, line
 
 
 # -- explain, render --------------------------------------------------------------------
@@ -401,6 +494,12 @@ def run_show(args: argparse.Namespace) -> int:
 def _check_steps(steps: int | None) -> None:
     if steps is not None and steps < 0:
         raise UsageError(f"--steps must be at least 0, got {steps}")
+
+
+def _check_seed(seed: int) -> None:
+    """Gymnasium's reset seeds are whole numbers >= 0."""
+    if seed < 0:
+        raise UsageError(f"--seed must be at least 0, got {seed}")
 
 
 @command("explain")
@@ -422,6 +521,7 @@ def run_explain(args: argparse.Namespace) -> int:
     from .tasks import get_task
 
     _check_steps(args.steps)
+    _check_seed(args.seed)
     spec = get_task(args.env)
     policy = load_policy(args.file, spec)
     result = trace(policy, spec, seed=args.seed, steps=args.steps)
@@ -450,16 +550,32 @@ def run_render(args: argparse.Namespace) -> int:
     from .tasks import get_task
 
     _check_steps(args.steps)
+    _check_seed(args.seed)
     if args.fps <= 0:
         raise UsageError(f"--fps must be positive, got {args.fps}")
+    _check_gif_path(Path(args.out))
     spec = get_task(args.env)
     policy = load_policy(args.file, spec)
-    result = render_gif(policy, spec, args.out, seed=args.seed, steps=args.steps, fps=args.fps)
+    try:
+        result = render_gif(policy, spec, args.out, seed=args.seed, steps=args.steps, fps=args.fps)
+    except OSError as exc:
+        raise UsageError(f"cannot write {args.out}: {exc.strerror or exc}") from None
     print(
         f"wrote {args.out}: {len(result.steps) + 1} frames, "
         f"{len(result.steps)} steps, return {result.episode_return:g}"
     )
     return 0
+
+
+def _check_gif_path(path: Path) -> None:
+    """Refuse an ``--out`` that cannot take the GIF, before the episode runs."""
+    if path.is_dir():
+        raise UsageError(f"--out {path} is a directory; give a file such as {path / 'x.gif'}")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UsageError(f"--out {path}: {parent} is not a directory")
+            break
 
 
 # -- the parser ------------------------------------------------------------------------
@@ -625,6 +741,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--workers", type=int, help="local worker processes (1)")
     p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, tcp://host:8786")
+    p.add_argument(
+        "--dask-timeout",
+        dest="dask_timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="seconds to wait for the scheduler, or for a worker while none is left (30)",
+    )
+    p.add_argument(
+        "--dask-logs", dest="dask_logs", action="store_true", help="show distributed's own logs"
+    )
     p.add_argument("--config", metavar="FILE.toml", help="settings file (flags override it)")
     p.add_argument("--out", metavar="DIR", help="run directory (runs/<env>-<timestamp>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR")
