@@ -46,6 +46,7 @@ def basil(
     logbook: tools.Logbook | None = None,
     on_generation: Callable | None = None,
     improve_every: int | None = None,
+    iterate_every: int | None = None,
 ):
     """Evolve ``population`` into the quality-diversity ``archive`` (Algorithm 1).
 
@@ -56,6 +57,8 @@ def basil(
                 fitness(π) = mean return − λ · predicates(π)
             for π in P: Q[d(π)] ← π  if the cell is empty or π is strictly fitter
             elites ← the top K of Q (toolbox.select_elites: behavioural twins once)
+            every k generations: π* ← toolbox.improve / toolbox.iterate (best elite);
+                Q[d(π*)] ← π*, and π* is bred from
             stop if the best elite's mean on the validation episodes reaches the
                 target, or has not improved for `patience` generations
             P' ← copies of the elites
@@ -92,6 +95,10 @@ def basil(
         improve_every: every this many generations, ``toolbox.improve(best, gen)`` may
             return a better policy, which joins the archive (default:
             ``toolbox.config["improve_every"]`` where the toolbox has one, else off).
+        iterate_every: every this many generations, ``toolbox.iterate(best, gen)`` (a
+            round of policy iteration on action values, :func:`basil_gp.surrogate.iterate`)
+            may return a better policy, which joins the archive (default:
+            ``toolbox.config["iterate_every"]`` where the toolbox has one, else off).
 
     Returns:
         ``(archive, logbook)``.
@@ -107,6 +114,8 @@ def basil(
     target = toolbox.target if target is None else target
     if improve_every is None:
         improve_every = getattr(toolbox, "config", {}).get("improve_every", 0)
+    if iterate_every is None:
+        iterate_every = getattr(toolbox, "config", {}).get("iterate_every", 0)
     clash = sorted(set(stats.fields) & set(LOG_FIELDS)) if stats else []
     if clash:
         raise ConfigError(
@@ -127,8 +136,10 @@ def basil(
         better = None
         if improve_every and gen % improve_every == 0:
             better = toolbox.improve(archive.best, gen)
-            if better is not None:
-                archive.update([better])
+        if iterate_every and gen % iterate_every == 0:
+            better = toolbox.iterate(better or archive.best, gen) or better
+        if better is not None:
+            archive.update([better])
         if halloffame is not None:
             halloffame.update(archive)
         elites = toolbox.select_elites(archive, n_elites)

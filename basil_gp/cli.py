@@ -288,6 +288,7 @@ _EVOLVE_KEYS = (
     "horizon",
     "improve",
     "improve_every",
+    "iterate_every",
     "test_episodes",
     "test_elites",
     "checkpoint_every",
@@ -401,6 +402,8 @@ def _evolve_config(args: argparse.Namespace):
     config = RunConfig(env=env, **settings)
     config.check()
     config.env = config.task().id
+    config = config.with_defaults()
+    config.check()
     out = Path(args.out) if args.out else default_out_dir(config.env)
     check_out_dir(out)
     for path in config.init:
@@ -722,6 +725,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="every K generations, advantage-guided edits of the best elite (0: none, the default)",
     )
     p.add_argument(
+        "--iterate-every",
+        dest="iterate_every",
+        type=int,
+        metavar="K",
+        help="every K generations, a round of policy iteration on action values from the "
+        "best elite (tasks without a native kernel: 1; others: 0, none)",
+    )
+    p.add_argument(
         "--test-episodes",
         dest="test_episodes",
         type=int,
@@ -739,7 +750,10 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="write a checkpoint every N generations (10)",
     )
-    p.add_argument("--workers", type=int, help="local worker processes (1)")
+    p.add_argument(
+        "--workers", type=int,
+        help="local worker processes (1 on a native kernel, else every core)",
+    )
     p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, tcp://host:8786")
     p.add_argument(
         "--dask-timeout",

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 from .errors import ConfigError
@@ -20,7 +21,7 @@ class RunConfig:
     """Everything ``basil evolve`` takes; ``None`` means "the task's default".
 
     Example:
-        >>> RunConfig(env="CartPole-v1").population
+        >>> RunConfig(env="CartPole-v1").with_defaults().population
         200
     """
 
@@ -32,8 +33,8 @@ class RunConfig:
     max_rules: int | None = None
     max_predicates: int | None = None
     lam: float | None = None
-    population: int = 200
-    generations: int = 500
+    population: int | None = None
+    generations: int | None = None
     episodes: int | None = None
     elites: int | None = None
     cxpb: float = 0.5
@@ -49,10 +50,11 @@ class RunConfig:
     horizon: int | None = None
     improve: int | None = None
     improve_every: int | None = None
+    iterate_every: int | None = None
     test_episodes: int = 1000
     test_elites: int | None = None
     checkpoint_every: int = 10
-    workers: int = 1
+    workers: int | None = None
     dask: str | None = None
 
     def task(self):
@@ -70,6 +72,33 @@ class RunConfig:
             env_kwargs=self.env_kwargs or None,
             obs_names=self.variables,
             action_names=self.actions,
+        )
+
+    def with_defaults(self, spec=None) -> RunConfig:
+        """The config with the population, generations and workers its task defaults
+        to set: 200 policies, up to 500 generations and one process on a native kernel;
+        60, 40 and every core on Gymnasium's own envs, where a generation costs about a
+        hundred times more (LunarLander-v3: 60 policies x 20 episodes and a round of
+        policy iteration, about 15 s on two cores). The archive is the same at any
+        worker count.
+
+        Example:
+            >>> c = RunConfig(env="LunarLander-v3", generations=10).with_defaults()
+            >>> c.population, c.generations
+            (60, 10)
+        """
+        from .engine.evaluate import _kernel_for
+
+        if None not in (self.population, self.generations, self.workers):
+            return self
+        native = _kernel_for(spec if spec is not None else self.task()) is not None
+        population, generations = RUN_DEFAULTS["native" if native else "gymnasium"]
+        workers = 1 if native else (os.cpu_count() or 1)
+        return replace(
+            self,
+            population=self.population if self.population is not None else population,
+            generations=self.generations if self.generations is not None else generations,
+            workers=self.workers if self.workers is not None else workers,
         )
 
     def n_elites(self) -> int:
@@ -91,6 +120,7 @@ class RunConfig:
             "confirm_episodes": self.confirm_episodes,
             "horizon": self.horizon,
             "improve_every": self.improve_every,
+            "iterate_every": self.iterate_every,
         }
 
     def to_dict(self) -> dict:
@@ -99,8 +129,11 @@ class RunConfig:
 
     def check(self) -> None:
         """Raise :class:`ConfigError` naming the key and the allowed values."""
-        positive = ["population", "generations", "test_episodes", "checkpoint_every", "workers"]
+        positive = ["test_episodes", "checkpoint_every"]
         optional_positive = [
+            "workers",
+            "population",
+            "generations",
             "rules",
             "max_rules",
             "max_predicates",
@@ -117,7 +150,7 @@ class RunConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{key} must be a whole number >= 1, got {value!r}")
-        for key in ("improve", "improve_every", "horizon"):
+        for key in ("improve", "improve_every", "iterate_every", "horizon"):
             value = getattr(self, key)
             if value is not None and (
                 isinstance(value, bool) or not isinstance(value, int) or value < 0
@@ -143,7 +176,9 @@ class RunConfig:
             raise ConfigError(
                 f"descriptor must be one of 'structure', 'behaviour', got {self.descriptor!r}"
             )
-        if self.elites is not None and self.elites > self.population:
+        if self.elites is not None and self.population is not None and (
+            self.elites > self.population
+        ):
             raise ConfigError(
                 f"elites ({self.elites}) cannot exceed the population ({self.population})"
             )
@@ -200,6 +235,9 @@ class RunConfig:
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
+
+# (population, generations) by where a task runs
+RUN_DEFAULTS = {"native": (200, 500), "gymnasium": (60, 40)}
 
 _ALIASES = {"lambda": "lam", "max-rules": "max_rules", "env-kwargs": "env_kwargs"}
 

@@ -369,7 +369,8 @@ def improve(
 
 def branch_settings(toolbox) -> dict:
     """The toolbox's branching settings, as :func:`~basil_gp.engine.branch_values`
-    keywords (``branch_points``, ``branch_hold``; the kernels' defaults otherwise)."""
+    keywords (``branch_points``, ``branch_hold``, ``branch_horizon``; the kernels'
+    defaults otherwise)."""
     cfg = getattr(toolbox, "config", {})
     settings = {"backend": cfg.get("backend", "auto")}
     if settings["backend"] != "gymnasium":
@@ -378,6 +379,8 @@ def branch_settings(toolbox) -> dict:
         settings["max_points"] = cfg["branch_points"]
     if cfg.get("branch_hold", 1) != 1:
         settings["hold"] = cfg["branch_hold"]
+    if cfg.get("branch_horizon"):
+        settings["horizon"] = cfg["branch_horizon"]
     return settings
 
 

@@ -142,6 +142,8 @@ def evolve(
         check_out_dir(out)
     config.check()
     spec = config.task()
+    config = config.with_defaults(spec)
+    config.check()
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
     toolbox = make_toolbox(
         spec, seed=config.seed, map=map, chunk_size=chunk_size, **config.toolbox_settings()

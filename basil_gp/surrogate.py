@@ -25,6 +25,8 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from .engine import BranchValues
@@ -46,7 +48,8 @@ class Surrogate:
         lam: λ, the penalty per predicate.
     """
 
-    def __init__(self, data: BranchValues, policy: Policy, lam: float):
+    def __init__(self, data: BranchValues, policy: Policy, lam: float,
+                 max_change: float | None = None):
         self.obs = np.asarray(data.obs, dtype=np.float64)  # compared as Policy.act compares
         self.q = np.asarray(data.returns, dtype=np.float64)
         self.lam = float(lam)
@@ -56,6 +59,7 @@ class Surrogate:
         self._masks: dict[Predicate, np.ndarray] = {}
         self.own = self.actions(policy)
         self._own_q = self.q[self._rows, self.own]
+        self.max_change = max_change
 
     def actions(self, policy: Policy) -> np.ndarray:
         """``[N]`` the action ``policy`` takes at each recorded state."""
@@ -75,8 +79,16 @@ class Surrogate:
         return float(gain.sum()) / self.n_episodes
 
     def fitness(self, policy: Policy) -> float:
-        """The estimated gain less λ · predicates."""
+        """The estimated gain less λ · predicates; ``-inf`` for a policy that acts
+        otherwise than ``π`` on more than ``max_change`` of the states (a first-order
+        estimate holds only for small changes)."""
+        if self.max_change is not None and self.changed(policy) > self.max_change:
+            return -np.inf
         return self.gain(policy) - self.lam * policy.complexity
+
+    def changed(self, policy: Policy) -> float:
+        """The share of the recorded states where ``policy`` acts otherwise than ``π``."""
+        return float((self.actions(policy) != self.own).mean()) if len(self.own) else 0.0
 
     def _mask(self, pred: Predicate) -> np.ndarray:
         mask = self._masks.get(pred)
@@ -148,3 +160,111 @@ def surrogate_search(
         (item for key, item in scored.items() if key != own), key=lambda item: -item[0]
     )
     return [p for _, p in best[:k]]
+
+
+def split(data: BranchValues, part: int, parts: int = 2) -> BranchValues:
+    """The points of every ``parts``-th episode of ``data``, from episode ``part`` on.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> from basil_gp.engine import branch_values
+        >>> data = branch_values(parse("if s[2] > 0 then 1 else 0"), "CartPole-v1", range(4))
+        >>> half = split(data, 1)
+        >>> half.episodes, sorted(set(half.episode.tolist()))
+        (2, [1, 3])
+    """
+    keep = np.asarray(data.episode) % parts == part
+    return BranchValues(
+        obs=np.asarray(data.obs)[keep],
+        returns=np.asarray(data.returns)[keep],
+        episode=np.asarray(data.episode)[keep],
+        step=np.asarray(data.step)[keep],
+        episodes=len(range(part, data.episodes, parts)),
+        stride=data.stride,
+        weight=data.weights()[keep],
+        exact=data.exact,
+        hold=data.hold,
+    )
+
+
+def merge(first: BranchValues, second: BranchValues) -> BranchValues:
+    """The points of both (the episodes of ``second`` numbered after ``first``'s)."""
+    return BranchValues(
+        obs=np.concatenate([first.obs, second.obs]),
+        returns=np.concatenate([first.returns, second.returns]),
+        episode=np.concatenate([first.episode, np.asarray(second.episode) + first.episodes]),
+        step=np.concatenate([first.step, second.step]),
+        episodes=first.episodes + second.episodes,
+        stride=first.stride,
+        weight=np.concatenate([first.weights(), second.weights()]),
+        exact=first.exact and second.exact,
+        hold=first.hold,
+    )
+
+
+TRUST = (0.02, 0.05, 0.1)  # shares of the recorded states a proposal may act otherwise on
+
+
+def iterate(
+    policy: Policy,
+    toolbox,
+    *,
+    key: int = 0,
+    episodes: int = 16,
+    race: int = 40,
+    trust: Sequence[float] = TRUST,
+    proposals: int = 4,
+    significance: float = 1.5,
+):
+    """One round of rollout-based policy iteration from ``policy``, with the rule list
+    as the learner.
+
+    Record :func:`~basil_gp.engine.branch_values` on ``episodes`` fresh episodes (the
+    toolbox's ``branch_points`` and ``branch_hold``); on half of them, run
+    :func:`surrogate_search` once for each trust radius in ``trust`` (the most a
+    proposal may change of the recorded decisions: a first-order estimate holds only
+    near ``policy``); rank the proposals by their surrogate fitness on the other half
+    (free of the search's own noise); race the ``proposals`` best that gain there
+    against ``policy`` on ``race`` fresh episodes, paired, and the leader on ``race``
+    more. The leader replaces ``policy`` only if its paired gain in fitness, less
+    ``significance`` standard errors, is above zero. Episodes come from
+    :func:`~basil_gp.evaluation.improve_seeds` (below 500,000).
+
+    Returns:
+        ``(policy, record)``: the better policy (its fitness from the race) or
+        ``policy`` itself, and ``dict(move="iterate", predicted, gain, accepted)``.
+    """
+    from .engine import branch_values
+    from .evaluation import improve_seeds
+    from .improve import _set_fitness, _significant_best, branch_settings
+
+    lam = toolbox.evaluator.lam
+    branch, check = improve_seeds(toolbox.seed, 0, episodes, 2 * race, key=key)
+    data = branch_values(policy, toolbox.spec, branch, map=toolbox.map,
+                         **branch_settings(toolbox))
+    fit, held = split(data, 0), split(data, 1)
+    held_out = Surrogate(held, policy, lam)
+    found: dict[bytes, Policy] = {}
+    for radius in trust:
+        for p in surrogate_search(policy, Surrogate(fit, policy, lam, radius), toolbox):
+            found.setdefault(held_out.actions(p).tobytes(), p)
+    ranked = sorted(found.values(), key=held_out.fitness, reverse=True)
+    pool = [p for p in ranked if held_out.fitness(p) > 0][:proposals]
+    record = dict(move="iterate", predicted=held_out.fitness(pool[0]) if pool else 0.0,
+                  gain=0.0, accepted=False)
+    if not pool:
+        return policy, record
+    returns, _ = toolbox.evaluator.returns([policy, *pool], check[:race], map=toolbox.map)
+    lead, _ = _significant_best([policy, *pool], returns, lam, 1.0)
+    if not lead:
+        return policy, record
+    more, _ = toolbox.evaluator.returns([policy, pool[lead - 1]], check[race:], map=toolbox.map)
+    pair = np.concatenate([returns[[0, lead]], more], axis=1)
+    pick, bound = _significant_best([policy, pool[lead - 1]], pair, lam, significance)
+    record["gain"] = bound
+    if not pick:
+        return policy, record
+    better = pool[lead - 1]
+    _set_fitness(better, pair[1], toolbox.evaluator)
+    record["accepted"] = True
+    return better, record

@@ -105,6 +105,8 @@ class TaskSpec:
         env_kwargs: keyword arguments for ``gymnasium.make``, as sorted ``(key, value)``
             pairs.
         factory: for a callable task, the zero-argument callable that makes the env.
+        fps: steps per second of simulated time, where the env's metadata says
+            (``render_fps``), else ``None``.
 
     Example:
         >>> spec = get_task("CartPole-v1")
@@ -127,6 +129,7 @@ class TaskSpec:
     ranges: tuple[tuple[float, float, float], ...] | None = None
     env_kwargs: tuple[tuple[str, Any], ...] = field(default=(), hash=False)
     factory: Callable[[], Any] | None = field(default=None, hash=False)
+    fps: float | None = None
 
     @property
     def is_custom(self) -> bool:
@@ -320,6 +323,7 @@ def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
             "(wrap it in a gymnasium.ActionWrapper that adds the offset)."
         )
     known = _KNOWN.get(task_id, {})
+    fps = getattr(env, "metadata", {}).get("render_fps")
     return TaskSpec(
         id=task_id,
         obs_dim=int(obs_space.shape[0]),
@@ -333,6 +337,7 @@ def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
         max_return=known.get("max_return"),
         ranges=known.get("ranges"),
         env_kwargs=env_kwargs,
+        fps=float(fps) if isinstance(fps, (int, float)) and fps > 0 else None,
     )
 
 

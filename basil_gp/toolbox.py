@@ -18,6 +18,7 @@ from .improve import improve
 from .language import parse
 from .operators import DEFAULT_WEIGHTS, MUTATIONS, SearchSpace, crossover, mutate, random_policy
 from .policy import Policy
+from .surrogate import iterate
 from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 
 # Per-task defaults that make ``basil evolve ENV`` reach the benchmark targets; any of
@@ -34,6 +35,8 @@ TASK_DEFAULTS: dict[str, dict] = {
         max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
     ),
 }
+# policy iteration's episodes: a stream of their own, apart from the edits' (keys 0..)
+ITERATE_KEY = 1 << 20
 # Cells along the mean |threshold| axis of the default archive: enough that the elites
 # bred from each generation are many distinct policies even with one or two rules.
 THRESHOLD_BINS = 40
@@ -58,22 +61,62 @@ BASE_DEFAULTS = dict(
     max_batch=None,
     target=None,
     improve_every=0,
+    iterate_every=0,
     branch_points=None,
     branch_hold=1,
+    branch_horizon=0,
     backend="auto",
 )
 
 
 def task_defaults(task) -> dict:
-    """The default configuration for ``task`` (base defaults plus the task's own).
+    """The default configuration for ``task``: the base defaults, those derived from
+    the task (:func:`derived_defaults`), then the task's own.
 
     Example:
         >>> defaults = task_defaults("CartPole-v1")
         >>> sorted(defaults) == sorted(BASE_DEFAULTS), defaults["descriptor"]
         (True, 'structure')
+        >>> task_defaults("LunarLander-v3")["branch_hold"]
+        15
     """
     spec = get_task(task)
-    return {**BASE_DEFAULTS, **TASK_DEFAULTS.get(spec.id, {})}
+    return {**BASE_DEFAULTS, **derived_defaults(spec), **TASK_DEFAULTS.get(spec.id, {})}
+
+
+# A branched action is held this long (simulated seconds) before the policy takes over:
+# at 50 steps a second, one step's advantage is too small to learn from.
+HOLD_SECONDS = 0.3
+# ...and its value counts this long after: cheaper than the whole episode, and less noisy
+# where what follows is chaotic (LunarLander-v3: the same candidates gained 20-30 points
+# on real episodes, against 7-14 with whole-episode values)
+HORIZON_SECONDS = 1.2
+BRANCH_POINTS = 24  # branch points per episode, spread over it
+
+
+def derived_defaults(spec: TaskSpec) -> dict:
+    """The settings a task without a native kernel (any task a user brings) gets, by
+    one rule: search by policy iteration on action values every generation
+    (``iterate_every=1``), branching at ``BRANCH_POINTS`` points of each episode and
+    holding each action ``HOLD_SECONDS`` of simulated time (the env's ``render_fps``;
+    one step where it has none), each value counting ``HORIZON_SECONDS`` after it (the
+    whole episode where the env has no fps). Tasks with a native kernel keep the
+    genetic algorithm and edits they are tuned for.
+
+    Example:
+        >>> derived_defaults(get_task("CartPole-v1"))
+        {}
+        >>> derived_defaults(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}))
+        {'iterate_every': 1, 'branch_points': 24, 'branch_hold': 15, 'branch_horizon': 60}
+    """
+    from .engine.evaluate import _kernel_for
+
+    if _kernel_for(spec) is not None:
+        return {}
+    hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
+    horizon = round(HORIZON_SECONDS * spec.fps) if spec.fps else 0
+    return dict(iterate_every=1, branch_points=BRANCH_POINTS, branch_hold=hold,
+                branch_horizon=horizon)
 
 
 def sel_tournament(individuals: Sequence[Policy], k: int, rng: random.Random, tournsize: int = 3):
@@ -103,7 +146,8 @@ def make_toolbox(
     on fixed search episodes), ``evaluate_population`` (the whole population in one
     batched call, on generation ``g``'s fresh episodes), ``validate``, ``mate``,
     ``mutate``, ``select``, ``select_elites``, ``improve`` (advantage-guided edits of one
-    policy), ``map`` and ``archive`` (a new :class:`MapElites` for the task). Also set:
+    policy), ``iterate`` (a round of policy iteration on action values), ``map`` and
+    ``archive`` (a new :class:`MapElites` for the task). Also set:
     ``rng`` (the one ``random.Random`` every operator draws from), ``space``, ``spec``,
     ``config`` and ``target``.
 
@@ -120,12 +164,15 @@ def make_toolbox(
             before they meet the archive (for noisy tasks; 0 turns it off).
             ``improve_every=k``: every ``k`` generations the best elite gets a round of
             advantage-guided edits (:mod:`basil_gp.improve`; 0 turns it off).
+            ``iterate_every=k``: every ``k`` generations the best elite gets a round of
+            policy iteration on action values (:func:`basil_gp.surrogate.iterate`).
             ``horizon=h``: the episodes that set fitness (``evaluate``,
             ``evaluate_population``) end after ``h`` steps, a failing policy's early;
             validation episodes keep the task's time limit (0: the task's limit).
-            ``branch_points=n, branch_hold=h``: the action values behind the edits
-            branch at most ``n`` points of each episode, holding each action ``h``
-            steps (:func:`~basil_gp.engine.branch_values`; the tasks without a
+            ``branch_points=n, branch_hold=h, branch_horizon=t``: the action values
+            behind the edits and policy iteration branch at most ``n`` points of each
+            episode, hold each action ``h`` steps and count ``t`` steps after (0: to
+            the end; :func:`~basil_gp.engine.branch_values`: the tasks without a
             native kernel branch by replay, at Gymnasium's speed).
             ``backend="gymnasium"``: run even a task with a native kernel on
             Gymnasium's own environments (the same returns, so the same archive).
@@ -202,6 +249,7 @@ def make_toolbox(
     )
     tb.register("seed_population", _seed_population, toolbox=tb)
     tb.register("improve", _improve_one, toolbox=tb)
+    tb.register("iterate", _iterate_one, toolbox=tb)
     return tb
 
 
@@ -226,11 +274,13 @@ def _check_config(cfg: dict) -> None:
         positive_int(key)
     positive_int("chunk_size", 0)
     positive_int("improve_every", 0)
+    positive_int("iterate_every", 0)
     positive_int("confirm", 0)
     positive_int("confirm_episodes")
     positive_int("horizon", 0)
     positive_int("branch_points")
     positive_int("branch_hold")
+    positive_int("branch_horizon", 0)
     if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
         raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
     if cfg["backend"] not in BACKENDS:
@@ -309,6 +359,14 @@ def _improve_one(policy: Policy, generation: int, *, toolbox, rounds: int = 1):
     or ``None`` if no edit was kept."""
     better, log = improve(policy, toolbox, rounds, patience=rounds, key=generation)
     return better if any(r["accepted"] for r in log) else None
+
+
+def _iterate_one(policy: Policy, generation: int, *, toolbox):
+    """One round of policy iteration on action values from ``policy``
+    (:func:`basil_gp.surrogate.iterate`, on generation ``generation``'s own episodes);
+    the better policy, or ``None``."""
+    better, record = iterate(policy, toolbox, key=ITERATE_KEY + generation)
+    return better if record["accepted"] else None
 
 
 def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = None) -> np.ndarray:

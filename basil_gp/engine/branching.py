@@ -39,6 +39,7 @@ def branch_generic(
     stride: int = 1,
     max_points: int | None = None,
     hold: int = 1,
+    horizon: int | None = None,
     n_envs: int = GENERIC_BATCH,
     map: Callable = map,
     chunk: int = 1,
@@ -57,6 +58,9 @@ def branch_generic(
             over (1: one step, the advantage of a single decision). With ``hold > 1``
             the policy's own action is branched too, so every value holds its action
             alike.
+        horizon: a branch stops ``horizon`` steps after its held action (its value is
+            then the return up to there: cheaper, and less noisy where what follows is
+            chaotic); ``None``: at the episode's end.
         n_envs: environment copies stepped together.
         map: a ``map``-like callable; chunks of ``chunk`` episodes are its jobs.
         chunk: episodes per job.
@@ -69,7 +73,8 @@ def branch_generic(
     spec = get_task(task)
     seeds = [int(s) for s in seeds]
     jobs = [
-        (policy, spec, seeds[i : i + chunk], max_steps, stride, max_points, hold, n_envs)
+        (policy, spec, seeds[i : i + chunk], max_steps, stride, max_points, hold, horizon,
+         n_envs)
         for i in range(0, len(seeds), max(chunk, 1))
     ]
     parts = list(map(branch_job, jobs))
@@ -98,11 +103,11 @@ def branch_generic(
 
 def branch_job(job: tuple):
     """Branch values of one chunk of episodes (a module-level function, so it pickles)."""
-    policy, spec, seeds, max_steps, stride, max_points, hold, n_envs = job
+    policy, spec, seeds, max_steps, stride, max_points, hold, horizon, n_envs = job
     n_act = spec.n_actions
     records = [record_episode(policy, spec, seed, max_steps) for seed in seeds]
     obs_rows, episode, step, weight, own_rows = [], [], [], [], []
-    item_seeds, prefixes, checks, cells = [], [], [], []
+    item_seeds, prefixes, checks, stops, cells = [], [], [], [], []
     for e, (obs, actions, rewards) in enumerate(records):
         points = branch_points(len(actions), stride, max_points)
         if len(points) == 0:
@@ -120,15 +125,16 @@ def branch_job(job: tuple):
         own_rows.extend((total, int(actions[t])) for t in points)
         for k, t in enumerate(points):
             for a in range(n_act):
-                if hold == 1 and a == actions[t]:
+                if hold == 1 and horizon is None and a == actions[t]:
                     continue
                 item_seeds.append(seeds[e])
                 prefixes.append(np.concatenate([actions[:t], np.full(hold, a, np.int64)]))
                 checks.append(t)
+                stops.append(-1 if horizon is None else t + hold + horizon)
                 cells.append((base + k, a))
     n = len(obs_rows)
     q = np.zeros((n, n_act))
-    if hold == 1:
+    if hold == 1 and horizon is None:
         for row, (total, own) in enumerate(own_rows):
             q[row, own] = total
     exact = True
@@ -137,6 +143,7 @@ def branch_job(job: tuple):
         run, reached = rollout_generic(
             compiled, spec, item_seeds, max_steps, n_envs=n_envs, prefixes=prefixes,
             check_steps=np.array(checks, dtype=np.int64),
+            stop_steps=np.array(stops, dtype=np.int64),
         )
         rows, acts = np.array(cells).T
         q[rows, acts] = run.returns[0]

@@ -200,6 +200,7 @@ def branch_values(
     stride: int = 1,
     max_points: int | None = None,
     hold: int = 1,
+    horizon: int | None = None,
     backend: str = "auto",
     map=map,
 ) -> BranchValues:
@@ -225,6 +226,9 @@ def branch_values(
             Gymnasium path; long episodes cost the square of their length otherwise).
         hold: steps a branch holds its action before the policy takes over (the
             Gymnasium path; 1: a one-step deviation).
+        horizon: a branch ends this many steps after its held action, its value the
+            episode's return up to there (the Gymnasium path; ``None``: the whole
+            episode).
         backend: ``"auto"``, or ``"gymnasium"`` to branch in Gymnasium's envs.
         map: a ``map``-like callable for the Gymnasium path's chunks of episodes.
 
@@ -247,11 +251,14 @@ def branch_values(
     _positive_int(hold, "hold")
     if max_points is not None:
         _positive_int(max_points, "max_points")
+    if horizon is not None:
+        _positive_int(horizon, "horizon")
     if backend not in ("auto", "gymnasium"):
         raise ValueError(f"backend must be 'auto' or 'gymnasium', got {backend!r}")
     seeds = [operator.index(s) for s in seeds]
     kernel = _kernel_for(spec) if backend == "auto" else None
-    if kernel is not None and hold == 1 and max_points is None and _compiled_ready("auto"):
+    native = hold == 1 and max_points is None and horizon is None
+    if kernel is not None and native and _compiled_ready("auto"):
         from .jit import branch_values_jit
 
         obs, returns, episode, step = branch_values_jit(
@@ -262,7 +269,7 @@ def branch_values(
 
     obs, returns, episode, step, weight, exact = branch_generic(
         policy, spec, seeds, max_steps=_time_limit(spec), stride=stride,
-        max_points=max_points, hold=hold, map=map,
+        max_points=max_points, hold=hold, horizon=horizon, map=map,
     )
     return BranchValues(obs, returns, episode, step, len(seeds), stride, weight, exact, hold)
 

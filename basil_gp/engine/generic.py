@@ -33,6 +33,7 @@ def rollout_generic(
     details: bool = False,
     prefixes: Sequence[np.ndarray] | None = None,
     check_steps: np.ndarray | None = None,
+    stop_steps: np.ndarray | None = None,
 ) -> Rollout | tuple[Rollout, np.ndarray]:
     """Run every policy on every seed's episode in copies of the task's Gymnasium env.
 
@@ -48,6 +49,8 @@ def rollout_generic(
             branch), then follows the policy.
         check_steps: with ``prefixes``, a step of each episode whose observation is
             returned too (``[E, D]``), to check that a replay met the recorded state.
+        stop_steps: with ``prefixes``, the step count at which each episode stops
+            early (its return is then that of its first ``stop_steps[i]`` steps).
 
     Example:
         >>> from basil_gp.policy import Policy, Predicate, Rule
@@ -67,6 +70,7 @@ def rollout_generic(
         for i, a in enumerate(prefixes):
             script[i, : len(a)] = a
         checks = np.full(n_ep, -1, dtype=np.int64) if check_steps is None else check_steps
+        stops = np.full(n_ep, -1, dtype=np.int64) if stop_steps is None else stop_steps
         checked = np.full((n_ep, get_task(task).obs_dim), np.nan)
     n_envs = max(1, min(n_envs, total))
     seeds = [int(s) for s in seeds]
@@ -126,7 +130,7 @@ def rollout_generic(
                 obs[i] = ob
                 ret[i] += float(reward)
                 steps[i] += 1
-                if terminated or truncated:
+                if terminated or truncated or (scripted and steps[i] == stops[slot[i]]):
                     finished.append(i)
             for i in finished:
                 item = slot[i]
