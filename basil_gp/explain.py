@@ -183,6 +183,8 @@ def trace(policy: Policy, task: str | TaskSpec, seed: int = 0, steps: int | None
     check_policy_fits(policy, spec)
     if steps is not None and steps < 0:
         raise ValueError(f"steps must be at least 0 (or None), got {steps}")
+    if steps is None:
+        spec.time_limit()  # else an episode might never end
     env = spec.make_env()
     try:
         return run_episode(env, policy, spec, seed=seed, steps=steps)

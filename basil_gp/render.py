@@ -171,6 +171,8 @@ def render_gif(
         raise ValueError(f"fps must be positive, got {fps}")
     if steps is not None and steps < 0:
         raise ValueError(f"steps must be at least 0 (or None), got {steps}")
+    if steps is None:
+        spec.time_limit()  # else an episode might never end
     panel = _Panel(modules, policy, spec, int(seed), int(height))
     frames = []
     env = spec.make_env(render_mode="rgb_array")

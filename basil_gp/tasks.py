@@ -151,11 +151,21 @@ class TaskSpec:
 
         if self.factory is None:
             kwargs = dict(self.env_kwargs)
-            if max_episode_steps is not None:
-                kwargs["max_episode_steps"] = max_episode_steps
-            if render_mode is not None:
-                kwargs["render_mode"] = render_mode
-            return gym.make(self.id, **kwargs)
+            limit = max_episode_steps or self.max_episode_steps  # get_task's limit too
+            if limit is not None:
+                kwargs["max_episode_steps"] = int(limit)
+            if render_mode is None:
+                return gym.make(self.id, **kwargs)
+            try:
+                return gym.make(self.id, render_mode=render_mode, **kwargs)
+            except TypeError as exc:
+                if "render_mode" not in str(exc):
+                    raise
+                raise TaskError(
+                    f"{self.id} cannot be drawn: its env takes no render_mode argument; "
+                    f"give its __init__ a render_mode and return {render_mode} frames "
+                    "from render()"
+                ) from None
         env = _call_factory(self.factory, self.id)
         if render_mode is not None and getattr(env, "render_mode", None) != render_mode:
             env.close()
@@ -167,6 +177,22 @@ class TaskSpec:
         if limit is not None and _time_limit_of(env) != limit:
             env = gym.wrappers.TimeLimit(env, max_episode_steps=int(limit))
         return env
+
+    def time_limit(self) -> int:
+        """The steps after which an episode is truncated; a :class:`TaskError` that says
+        how to give one when the task has none (an episode might never end).
+
+        Example:
+            >>> get_task("CartPole-v1", max_episode_steps=200).time_limit()
+            200
+        """
+        if self.max_episode_steps is None:
+            raise TaskError(
+                f"{self.id} has no time limit, so an episode may never end; register it "
+                "with max_episode_steps=..., wrap it in gymnasium.wrappers.TimeLimit, or "
+                "give max_episode_steps to get_task"
+            )
+        return int(self.max_episode_steps)
 
     def variable_name(self, dim: int) -> str:
         """The documented name of variable ``dim``, else ``s[dim]``."""
@@ -311,9 +337,15 @@ def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
         "space numbered from 0"
     )
     if not isinstance(act_space, gym.spaces.Discrete):
-        raise TaskError(f"{task_id} has a {act_space} action space; {supported}.")
+        raise TaskError(
+            f"{task_id} has a {act_space} action space; {supported} (a "
+            "gymnasium.ActionWrapper can map a few numbered actions onto its values)."
+        )
     if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
-        raise TaskError(f"{task_id} has a {obs_space} observation space; {supported}.")
+        raise TaskError(
+            f"{task_id} has a {obs_space} observation space; {supported} "
+            "(gymnasium.wrappers.FlattenObservation makes one of it)."
+        )
     if int(act_space.start) != 0:
         raise TaskError(
             f"{task_id} numbers its actions from {act_space.start}; {supported} "
@@ -348,6 +380,7 @@ def registered_spec(task_id: str):
 
     module, _, env_name = task_id.rpartition(":")
     if module:
+        before = set(gym.registry)
         try:
             importlib.import_module(module)
         except ImportError as exc:
@@ -360,15 +393,51 @@ def registered_spec(task_id: str):
             raise TaskError(
                 f"importing module {module!r} of task {task_id!r} failed: {exc}"
             ) from None
+        _REGISTERED_BY.setdefault(module, set()).update(set(gym.registry) - before)
     try:
         return gym.spec(env_name)
     except Exception:
-        ids = list(gym.registry.keys())
-        close = difflib.get_close_matches(env_name, ids, n=3, cutoff=0.5)
-        prefix = f"{module}:" if module else ""
-        hint = f" Did you mean {', '.join(repr(prefix + c) for c in close)}?" if close else ""
-        where = f" (module {module!r} was imported but does not register it)" if module else ""
-        raise TaskError(f"unknown task id {task_id!r}{where}.{hint}") from None
+        raise TaskError(_unknown_id_message(task_id, module, env_name)) from None
+
+
+# The ids each module-qualified task's module registered when it was imported.
+_REGISTERED_BY: dict[str, set[str]] = {}
+
+
+def _unknown_id_message(task_id: str, module: str, env_name: str) -> str:
+    """Why ``task_id`` is unknown, with close matches: for a module-qualified id, among
+    the ids its module registers."""
+    import gymnasium as gym
+
+    if not module:
+        close = difflib.get_close_matches(env_name, list(gym.registry), n=3, cutoff=0.5)
+        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+        return (
+            f"unknown task id {task_id!r}.{hint} (An env of your own: give the module "
+            f"that registers it, as in 'my_envs:{env_name or 'MyEnv-v0'}'.)"
+        )
+    own = {i for i, s in gym.registry.items() if _entry_module(s.entry_point) == module}
+    own = sorted(own | _REGISTERED_BY.get(module, set()))
+    if not own:
+        return (
+            f"unknown task id {task_id!r}: module {module!r} was imported, but "
+            f"{env_name!r} is not registered (the module should call "
+            f"gymnasium.register({env_name!r}, entry_point=..., max_episode_steps=...) "
+            "on import)"
+        )
+    close = difflib.get_close_matches(env_name, own, n=3, cutoff=0.5)
+    if close:
+        hint = f"; did you mean {', '.join(repr(f'{module}:{c}') for c in close)}?"
+    else:
+        hint = f"; it registers {', '.join(repr(f'{module}:{c}') for c in own[:10])}"
+    return f"unknown task id {task_id!r}: module {module!r} does not register {env_name!r}{hint}"
+
+
+def _entry_module(entry_point) -> str | None:
+    """The module an ``EnvSpec.entry_point`` (``"pkg.mod:Class"`` or a callable) is in."""
+    if isinstance(entry_point, str):
+        return entry_point.partition(":")[0]
+    return getattr(entry_point, "__module__", None)
 
 
 def _time_limit_of(env) -> int | None:

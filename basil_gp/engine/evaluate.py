@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import BasilError, PolicyTaskError, TaskError
+from ..errors import BasilError, PolicyTaskError
 from ..policy import Policy
 from ..tasks import TaskSpec, check_policy_fits, get_task
 from .compiled import compile_policies
@@ -327,10 +327,4 @@ def _kernel_for(spec: TaskSpec):
 
 
 def _time_limit(spec: TaskSpec) -> int:
-    if spec.max_episode_steps is None:
-        raise TaskError(
-            f"{spec.id} has no time limit, so an episode may never end; register it with "
-            "max_episode_steps=..., wrap it in gymnasium.wrappers.TimeLimit, or give "
-            "max_episode_steps to get_task"
-        )
-    return int(spec.max_episode_steps)
+    return spec.time_limit()
