@@ -77,6 +77,7 @@ class Trace:
         policy: the policy traced (for the rule texts of :meth:`format`).
         terminated: the episode reached a terminal state.
         truncated: the time limit ended it.
+        task: the task's spec (its names, a callable task's env), for :meth:`format`.
 
     Example:
         >>> from basil_gp.language import parse
@@ -94,6 +95,7 @@ class Trace:
     policy: Policy | None = field(default=None, repr=False, compare=False)
     terminated: bool = False
     truncated: bool = False
+    task: TaskSpec | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict:
         """``{"env", "seed", "return", "steps": [{"step", "state", "rule", "action",
@@ -117,7 +119,9 @@ class Trace:
             step 1: ... rule 1: pole_angular_velocity > 0.0 -> push_right  reward 2.0
             stopped after 2 steps (the cap); return 2.0
         """
-        spec = get_task(task if task is not None else self.env)
+        if task is None:
+            task = self.task if self.task is not None else self.env  # the user's names
+        spec = get_task(task)
         width = len(str(max(len(self.steps) - 1, 0)))
         lines = []
         for s in self.steps:
@@ -248,6 +252,7 @@ def run_episode(
         policy=policy,
         terminated=bool(terminated),
         truncated=bool(truncated),
+        task=spec,
     )
 
 
@@ -272,6 +277,7 @@ class RuleUsage:
         steps: total steps over every episode (``sum(counts) + fallback``).
         returns: the return of every episode, episode 0 first.
         policy: the policy counted.
+        task: the task's spec (its names, a callable task's env), for :meth:`format`.
 
     Example:
         >>> from basil_gp.language import parse
@@ -293,6 +299,7 @@ class RuleUsage:
     steps: int
     returns: tuple[float, ...] = field(repr=False)
     policy: Policy | None = field(default=None, repr=False, compare=False)
+    task: TaskSpec | None = field(default=None, repr=False, compare=False)
 
     @property
     def fractions(self) -> tuple[float, ...]:
@@ -326,7 +333,7 @@ class RuleUsage:
 
     def format(self) -> str:
         """A table: one line per rule and one for ``else``, then the rules that never fire."""
-        spec = get_task(self.env)
+        spec = self.task if self.task is not None else get_task(self.env)  # the user's names
         last = self.seed + self.episodes - 1
         lines = [
             f"rule usage on {self.env}: {self.steps} steps in {self.episodes} episodes "
@@ -387,6 +394,7 @@ def rule_usage(
         steps=int(np.asarray(details.lengths)[0].sum()),
         returns=tuple(float(r) for r in np.asarray(details.returns)[0]),
         policy=policy,
+        task=spec,
     )
 
 
