@@ -1,0 +1,396 @@
+"""Users' own Gymnasium environments: from the command line (a module in the current
+directory), from a TOML file and from Python (a callable), with the user's names."""
+
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import basil_gp as bg
+from basil_gp import export
+from basil_gp.cli import main
+from basil_gp.evaluation import test_seeds
+
+VARIABLES = "position,velocity"
+ACTIONS = "left,stay,right"
+NAMED = "if position < -0.1 then right\nelif position > 0.1 then left\nelse stay\n"
+
+
+class MyCar(gym.Env):
+    """A car on a line, to be kept near 0; episodes end past |x| = 1."""
+
+    def __init__(self, reward_scale: float = 1.0, push: float = 0.02):
+        self.observation_space = gym.spaces.Box(
+            np.array([-1.5, -0.5]), np.array([1.5, 0.5]), dtype=np.float64
+        )
+        self.action_space = gym.spaces.Discrete(3)
+        self.reward_scale, self.push = reward_scale, push
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = float(self.np_random.uniform(-0.5, 0.5))
+        self.v = float(self.np_random.uniform(-0.05, 0.05))
+        return np.array([self.x, self.v]), {}
+
+    def step(self, action):
+        noise = float(self.np_random.normal(0.0, 0.005))
+        self.v = 0.9 * self.v + self.push * (int(action) - 1) + noise
+        self.x += self.v
+        reward = self.reward_scale * (1.0 - abs(self.x))
+        return np.array([self.x, self.v]), reward, abs(self.x) > 1.0, False, {}
+
+
+class OddSpaces(gym.Env):
+    """An env with one of the spaces basil-gp does not support."""
+
+    SPACES = {
+        "discrete_obs": (gym.spaces.Discrete(4), gym.spaces.Discrete(2)),
+        "image_obs": (gym.spaces.Box(0, 255, (8, 8), np.uint8), gym.spaces.Discrete(2)),
+        "box_action": (gym.spaces.Box(-1.0, 1.0, (2,)), gym.spaces.Box(-1.0, 1.0, (1,))),
+        "actions_from_1": (gym.spaces.Box(-1.0, 1.0, (2,)), gym.spaces.Discrete(3, start=1)),
+    }
+
+    def __init__(self, kind: str = "discrete_obs"):
+        self.observation_space, self.action_space = self.SPACES[kind]
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, True, False, {}
+
+
+MODULE = "\n\n".join([
+    "import gymnasium as gym\nimport numpy as np",
+    inspect.getsource(MyCar),
+    inspect.getsource(OddSpaces),
+    'gym.register("MyCar-v0", entry_point=MyCar, max_episode_steps=50)\n'
+    'gym.register("OddSpaces-v0", entry_point=OddSpaces, max_episode_steps=10)\n',
+])
+
+
+@pytest.fixture(scope="module")
+def user_dir(tmp_path_factory) -> Path:
+    """A directory as a user has it: ``my_envs.py`` registering the envs, a policy."""
+    path = tmp_path_factory.mktemp("user")
+    (path / "my_envs.py").write_text(MODULE, encoding="utf-8")
+    (path / "named.basil").write_text(NAMED, encoding="utf-8")
+    return path
+
+
+@pytest.fixture
+def in_user_dir(user_dir, monkeypatch) -> Path:
+    """The current directory is ``user_dir`` and ``my_envs`` imports from it."""
+    monkeypatch.chdir(user_dir)
+    monkeypatch.syspath_prepend(str(user_dir))
+    return user_dir
+
+
+def basil(args: list[str], cwd: Path, how: str = "module") -> subprocess.CompletedProcess:
+    """``basil ARGS`` in ``cwd``, as ``python -m basil_gp.cli`` or the console script."""
+    if how == "module":
+        command = [sys.executable, "-m", "basil_gp.cli", *args]
+    else:
+        command = [str(Path(sys.executable).parent / "basil"), *args]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # only cwd finds my_envs
+    return subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=120)
+
+
+SMALL = ["--population", "10", "--generations", "2", "--validation-episodes", "10",
+         "--test-episodes", "10", "--quiet"]
+
+
+def printed_policy(stdout: str) -> str:
+    """The policy block of ``basil evolve``'s summary."""
+    match = re.search(r"best policy \(.*\):\n\n(.*?)\n\n", stdout, re.S)
+    assert match, stdout
+    return match.group(1)
+
+
+def assert_speaks_names(policy_text: str) -> None:
+    """Every variable and action in ``policy_text`` is one of the user's names."""
+    assert "s[" not in policy_text
+    actions = re.findall(r"(?:then|else) (\w+)", policy_text)
+    assert actions and set(actions) <= set(ACTIONS.split(",")), policy_text
+    variables = re.findall(r"(\w+) [<>] ", policy_text)
+    assert set(variables) <= set(VARIABLES.split(",")), policy_text
+
+
+# -- the command line: basil evolve ----------------------------------------------------
+
+
+@pytest.mark.parametrize("how", ["module", "script"])
+def test_evolve_a_users_env_as_a_user_runs_it(user_dir, tmp_path, how):
+    if how == "script" and not (Path(sys.executable).parent / "basil").exists():
+        pytest.skip("the basil console script is not installed next to this interpreter")
+    out = tmp_path / "run"
+    done = basil(["evolve", "my_envs:MyCar-v0", "--variables", VARIABLES, "--actions",
+                  ACTIONS, "--out", str(out), *SMALL], cwd=user_dir, how=how)
+    assert done.returncode == 0, done.stderr
+    assert (out / "best.basil").is_file()
+    assert_speaks_names(printed_policy(done.stdout))
+    config = json.loads((out / "config.json").read_text())
+    assert config["env"] == "my_envs:MyCar-v0"
+    assert config["variables"] == VARIABLES.split(",")
+    assert config["actions"] == ACTIONS.split(",")
+
+
+def test_evolve_from_a_toml_config(user_dir, tmp_path, monkeypatch):
+    config = tmp_path / "car.toml"
+    config.write_text(
+        'env = "my_envs:MyCar-v0"\n'
+        'variables = ["position", "velocity"]\n'
+        'actions = ["left", "stay", "right"]\n'
+        "population = 10\ngenerations = 2\nvalidation_episodes = 10\ntest_episodes = 10\n"
+        "[env_kwargs]\nreward_scale = 2.0\n",
+        encoding="utf-8",
+    )
+    out = tmp_path / "run"
+    done = basil(["evolve", "--config", str(config), "--out", str(out), "--quiet"],
+                 cwd=user_dir)
+    assert done.returncode == 0, done.stderr
+    assert_speaks_names(printed_policy(done.stdout))
+    assert json.loads((out / "config.json").read_text())["env_kwargs"] == {"reward_scale": 2.0}
+    # the reported test return is the one with reward_scale = 2, not the default env's
+    monkeypatch.syspath_prepend(str(user_dir))
+    best = bg.parse((out / "best.basil").read_text())
+    doubled = bg.get_task("my_envs:MyCar-v0", env_kwargs={"reward_scale": 2.0})
+    mean = bg.evaluate(best, doubled, seeds=test_seeds(10))[0].mean()
+    assert f"test return   {mean:.2f}" in done.stdout
+    assert bg.evaluate(best, "my_envs:MyCar-v0", seeds=test_seeds(10))[0].mean() == mean / 2
+
+
+# -- the command line: the other commands, in this process ----------------------------
+
+TASK = ["--env", "my_envs:MyCar-v0", "--variables", VARIABLES, "--actions", ACTIONS]
+
+
+def test_eval_reads_names_and_env_kwargs_change_the_env(in_user_dir, capsys):
+    def mean(*extra: str) -> float:
+        assert main(["eval", "named.basil", *TASK, "--episodes", "20", "--json", *extra]) == 0
+        return json.loads(capsys.readouterr().out)["mean"]
+
+    plain = mean()
+    assert plain == bg.evaluate(
+        bg.parse(NAMED, task=bg.get_task("my_envs:MyCar-v0", obs_names=VARIABLES.split(","),
+                                         action_names=ACTIONS.split(","))),
+        "my_envs:MyCar-v0", seeds=test_seeds(20),
+    )[0].mean()
+    assert mean("--env-kwargs", '{"reward_scale": 2.0}') == 2 * plain  # rewards doubled
+    assert mean("--env-kwargs", '{"push": 0.0}') != plain  # the actions do nothing
+
+
+def test_explain_export_verify_and_usage_speak_the_users_names(in_user_dir, capsys):
+    assert main(["explain", "named.basil", *TASK, "--steps", "3"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("step 0: position=") and "velocity=" in lines[0]
+    assert all(re.search(r"-> (left|stay|right)  reward", line) for line in lines[:3])
+
+    assert main(["export", "named.basil", *TASK, "--format", "markdown"]) == 0
+    assert capsys.readouterr().out.splitlines() == [
+        "1. If `position < -0.1`, then **right**.",
+        "2. If `position > 0.1`, then **left**.",
+        "3. Otherwise, **stay**.",
+    ]
+    assert main(["export", "named.basil", *TASK, "--format", "python"]) == 0
+    code = capsys.readouterr().out
+    assert "return 2  # right" in code and "return 1  # stay" in code
+
+    assert main(["verify", "named.basil", *TASK]) == 0
+    assert "task my_envs:MyCar-v0: ok" in capsys.readouterr().out
+
+    assert main(["eval", "named.basil", *TASK, "--episodes", "5", "--usage"]) == 0
+    assert "rule 1" in (out := capsys.readouterr().out) and "position < -0.1 -> right" in out
+
+    assert main(["simplify", "named.basil", *TASK, "--names"]) == 0
+    assert capsys.readouterr().out == NAMED
+
+
+BAD = [
+    (["eval", "named.basil", *TASK, "--env-kwargs", "{bad"], "not valid JSON"),
+    (["eval", "named.basil", *TASK, "--env-kwargs", "[1, 2]"], "must be a JSON object"),
+    (["eval", "named.basil", *TASK, "--env-kwargs", '{"speed": 1}'],
+     "unexpected keyword argument 'speed'"),
+    (["explain", "named.basil", "--env", "my_envs:MyCar-v0", "--variables", "x,y,z"],
+     "has 2 state variables, but 3 names were given"),
+    (["export", "named.basil", "--env", "my_envs:MyCar-v0", "--actions", "a,b"],
+     "has 3 actions, but 2 names were given"),
+    (["verify", "named.basil", "--env", "my_envs:MyCar-v0", "--variables", "if,v"],
+     "'if' cannot name a state variable"),
+    (["eval", "named.basil", "--env", "my_envs:MyCar-v0", "--variables", "s,v"],
+     "'s' cannot name a state variable"),
+    (["eval", "named.basil", "--env", "my_envs:MyCar-v0", "--actions", "go,go,stop"],
+     "action names must differ; go appears twice"),
+    (["eval", "named.basil", "--env", "no_such_module:MyCar-v0"],
+     "cannot import module 'no_such_module'"),
+    (["eval", "named.basil", "--env", "my_envs:MyCr-v0"],
+     "module 'my_envs' does not register 'MyCr-v0'; did you mean 'my_envs:MyCar-v0'?"),
+    (["eval", "named.basil", "--env", "json:Nothing-v0"], "'Nothing-v0' is not registered"),
+    (["eval", "named.basil", "--env", "MyBike-v0"], "give the module that registers it"),
+    (["export", "named.basil", "--variables", VARIABLES], "--variables shape a task"),
+    (["render", "named.basil", *TASK, "--steps", "2", "--out", "x.gif"],
+     "cannot be drawn: its env takes no render_mode argument"),
+]
+
+
+@pytest.mark.parametrize("args, message", BAD, ids=[" ".join(a[2:]) for a, _ in BAD])
+def test_bad_task_flags_are_one_message_and_status_2(in_user_dir, capsys, args, message):
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"basil {args[0]}: error: "), captured.err
+    assert message in lines[0]
+    assert captured.out == ""
+
+
+def test_names_without_the_flags_say_how_to_give_them(in_user_dir, capsys):
+    assert main(["eval", "named.basil", "--env", "my_envs:MyCar-v0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("basil eval: error: line 1, column 4: unknown variable name 'position'")
+    assert "--variables a,b,..." in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("kind", sorted(OddSpaces.SPACES))
+def test_unsupported_spaces_say_what_is_supported(in_user_dir, capsys, kind):
+    supported = "supports a flat (1-D) Box observation space and a Discrete action space"
+    with pytest.raises(bg.TaskError, match=re.escape(supported)):
+        bg.get_task(lambda: OddSpaces(kind))
+    args = ["eval", "named.basil", "--env", "my_envs:OddSpaces-v0", "--env-kwargs",
+            json.dumps({"kind": kind})]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("basil eval: error: ") and supported in err and err.count("\n") == 1
+
+
+def test_unsupported_spaces_name_the_problem_and_a_way_out():
+    def message(kind: str) -> str:
+        with pytest.raises(bg.TaskError) as info:
+            bg.get_task(lambda: OddSpaces(kind))
+        return str(info.value)
+
+    assert "Discrete(4) observation space" in message("discrete_obs")
+    assert "FlattenObservation" in message("image_obs")
+    assert "action space" in message("box_action") and "ActionWrapper" in message("box_action")
+    assert "numbers its actions from 1" in message("actions_from_1")
+
+
+# -- Python --------------------------------------------------------------------------
+
+
+def make_car() -> gym.Env:
+    return gym.wrappers.TimeLimit(MyCar(), max_episode_steps=50)
+
+
+def bare_car() -> gym.Env:
+    return MyCar()  # no time limit
+
+
+POLICY = bg.parse("if s[0] < -0.1 then 2 elif s[0] > 0.1 and s[1] > -0.02 then 0 else 1")
+
+
+def plain_loop(policy, make_env, seed: int) -> float:
+    env = make_env()
+    obs, _ = env.reset(seed=seed)
+    total, done = 0.0, False
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(policy.act(obs))
+        total += float(reward)
+        done = terminated or truncated
+    return total
+
+
+def test_a_callable_task_is_specced_from_its_env():
+    spec = bg.get_task(make_car)
+    assert (spec.id, spec.obs_dim, spec.n_actions, spec.max_episode_steps) == (
+        "make_car", 2, 3, 50)
+    assert spec.obs_low == (-1.5, -0.5) and spec.obs_names is None
+    assert bg.get_task(make_car, name="car").id == "car"
+    assert bg.get_task(lambda: make_car()).id == "custom-env"
+
+
+def test_evaluate_on_a_callable_is_a_plain_step_loop():
+    seeds = [0, 1, 2, 3, 7, 11]
+    expected = [plain_loop(POLICY, make_car, s) for s in seeds]
+    assert bg.evaluate(POLICY, make_car, seeds=seeds)[0].tolist() == expected
+    assert bg.trace(POLICY, make_car, seed=7).episode_return == expected[4]
+
+
+def test_a_callable_without_a_time_limit_needs_one():
+    spec = bg.get_task(bare_car)
+    assert spec.max_episode_steps is None
+    for run in (lambda: bg.evaluate(POLICY, spec, episodes=2),
+                lambda: bg.trace(POLICY, spec, seed=0)):  # would never end
+        with pytest.raises(bg.TaskError, match="no time limit.*max_episode_steps"):
+            run()
+    limited = bg.get_task(bare_car, max_episode_steps=20)
+    expected = [plain_loop(POLICY, lambda: gym.wrappers.TimeLimit(MyCar(), 20), s)
+                for s in range(4)]
+    assert bg.evaluate(POLICY, limited, episodes=4).tolist() == [expected]
+    assert len(bg.trace(POLICY, limited, seed=0, steps=5).steps) == 5
+
+
+def test_a_callable_task_evolves():
+    tb = bg.make_toolbox(make_car, seed=0)
+    archive, logbook = bg.algorithms.basil(
+        tb.population(n=10), tb, tb.archive(), ngen=2, cxpb=0.5, mutpb=0.9, n_elites=3,
+        verbose=False,
+    )
+    assert len(logbook) == 2 and len(archive) > 0
+    best = bg.algorithms.select_final(archive, tb)
+    bg.check_policy_fits(best, make_car)
+    assert 0 < best.validation <= 50  # a return of this env: at most 1 a step, 50 steps
+
+
+def test_the_users_names_in_parse_unparse_trace_and_export():
+    spec = bg.get_task(make_car, obs_names=["position", "velocity"],
+                       action_names=["left", "stay", "right"])
+    text = ("if position < -0.1 then right\n"
+            "elif position > 0.1 and velocity > -0.02 then left\nelse stay\n")
+    policy = bg.parse(text, task=spec)
+    assert policy == POLICY
+    assert bg.unparse(policy, spec, names=True) == text
+    assert bg.unparse(policy, spec) == bg.unparse(POLICY)
+    with pytest.raises(bg.PolicySyntaxError):
+        bg.parse(text)  # the names belong to the task
+    episode = bg.explain.trace(policy, spec, seed=3, steps=4)
+    lines = episode.format().splitlines()  # the trace keeps the spec and its names
+    assert lines[0].startswith("step 0: position=")
+    assert re.search(r"-> (left|stay|right)", lines[0])
+    assert "`position > 0.1` and `velocity > -0.02`, then **left**" in export.to_markdown(
+        policy, spec)
+    assert "**right**" in export.to_markdown(policy, spec)
+    namespace: dict = {}
+    exec(export.to_python(policy, spec), namespace)
+    env = make_car()
+    obs, _ = env.reset(seed=5)
+    for _ in range(20):
+        assert namespace["act"](obs) == policy.act(obs)
+        obs, *_ = env.step(policy.act(obs))
+    usage = bg.rule_usage(policy, spec, episodes=3)
+    assert "position < -0.1 -> right" in usage.format()
+
+
+def test_get_tasks_time_limit_holds_in_every_env_it_makes():
+    spec = bg.get_task("CartPole-v1", max_episode_steps=20)
+    policy = bg.parse("if s[2] > -0.02 and s[3] > -0.3 then 1 else 0")
+    assert spec.make_env().spec.max_episode_steps == 20
+    assert bg.evaluate(policy, spec, seeds=[1]).tolist() == [[20.0]]
+    assert len(bg.trace(policy, spec, seed=1).steps) == 20
+
+
+def test_the_gymnasium_backend_is_the_native_kernel():
+    policy = bg.parse("if s[2] > -0.02 and s[3] > -0.3 then 1 elif s[3] > 0.6 then 1 else 0")
+    native = bg.evaluate(policy, "CartPole-v1", episodes=20, seed=100)
+    through_gymnasium = bg.evaluate(policy, "CartPole-v1", episodes=20, seed=100,
+                                    backend="gymnasium")
+    assert np.array_equal(native, through_gymnasium) and native.std() > 0
