@@ -27,6 +27,7 @@ BUDGETS = {
     "02_hand_written_policies.ipynb": 3,
     "03_deap_scripting.ipynb": 3,
     "04_archive_exploration.ipynb": 2,
+    "05_custom_tasks.ipynb": 3,
 }
 KERNEL = "basil-gp-tests"
 
@@ -120,6 +121,9 @@ def test_notebook_runs(name, tmp_path):
         assert int(re.search(r"^(\d+) generations", printed, re.M).group(1)) <= BUDGETS[name]
     elif name == "04_archive_exploration.ipynb":
         assert "| rules | predicates |" in printed and "def act(obs) -> int:" in printed
+    elif name == "05_custom_tasks.ipynb":
+        assert "exact: True" in printed and "by hand: test return" in printed
+        assert "s[" not in printed  # the policies speak the names given to get_task
 
 
 if __name__ == "__main__":  # python tests/test_notebooks.py [NAME ...]: refresh the outputs
