@@ -318,6 +318,8 @@ def run_evolve(args: argparse.Namespace) -> int:
 
     config, out = _evolve_config(args)
     mode = "quiet" if args.quiet else ("bar" if sys.stderr.isatty() else "log")
+    if mode != "quiet" and not args.resume:
+        print(_settings_line(config), file=sys.stderr)
     work_map = _make_map(config.workers, config.dask, args.dask_timeout, args.dask_logs)
     progress = Progress(config.generations, mode)
     try:
@@ -338,6 +340,31 @@ def run_evolve(args: argparse.Namespace) -> int:
     progress.close(done=True)
     print("\n".join(summary_lines(result)))
     return 0
+
+
+def _settings_line(config) -> str:
+    """What a run will do, in one line: the task's defaults as resolved, and which of
+    them were derived from the task (one without a native kernel).
+
+    Example:
+        >>> from basil_gp.config import RunConfig
+        >>> print(_settings_line(RunConfig(env="CartPole-v1").with_defaults()))
+        ... # doctest: +NORMALIZE_WHITESPACE
+        basil evolve: CartPole-v1 on its native kernel: population 200, up to 500
+        generations, 1 worker; max_rules 2, lam 1.0, episodes 5
+    """
+    from .toolbox import derived_defaults, task_defaults
+
+    spec = config.task()
+    derived = derived_defaults(spec)
+    settings = {**task_defaults(spec), **{k: v for k, v in config.toolbox_settings().items()
+                                         if v is not None}}
+    keys = ["max_rules", "lam", "episodes", *derived]
+    shown = ", ".join(f"{k} {settings[k]}" for k in keys if settings.get(k) is not None)
+    where = "on its native kernel" if not derived else "on Gymnasium's envs (derived defaults)"
+    workers = f"{config.workers} worker{'s' if config.workers != 1 else ''}"
+    return (f"basil evolve: {spec.id} {where}: population {config.population}, up to "
+            f"{config.generations} generations, {workers}; {shown}")
 
 
 def _warm_up(env, progress: Progress, after: float = 1.0) -> None:

@@ -66,7 +66,8 @@ def main(argv=None) -> int:
         tb = bg.make_toolbox("LunarLander-v3", seed=args.seed, map=pool, chunk_size=1)
         start = bg.parse(START, task=tb.spec)
         print(f"from: {START}")
-        print("| setting | changed decisions | fit gain | held-out gain | real gain (min, median, max) |")
+        print("| setting | changed decisions | fit gain | held-out gain "
+              "| real gain (min, median, max) |")
         print("|---|---|---|---|---|")
         for name, radius, horizon in SETTINGS:
             t = time.perf_counter()

@@ -11,6 +11,11 @@ Figures are medians of several repeats, side by side in one run; the ratio is th
 default backend's.
 
     env -u OPENBLAS_CORETYPE python bench/throughput.py [--repeats 5]
+
+A second table measures the Gymnasium path (``backend="gymnasium"``, what every task
+without a native kernel runs on) against the same plain loop, on the same episodes:
+LunarLander-v3 and the native tasks forced through it; the ratio there is the loop's
+rate over the engine's (the engine's overhead per step, 1.0 is none).
 """
 
 from __future__ import annotations
@@ -36,6 +41,7 @@ from policies import evolved_like, random_policies  # noqa: E402
 from basil_gp.engine import evaluate, starts  # noqa: E402
 
 TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
+GENERIC_TASKS = ("LunarLander-v3", "CartPole-v1", "MountainCar-v0")
 SEED = 1_000_000
 
 
@@ -49,6 +55,19 @@ def engine_rate(policies, task, episodes, repeats, backend) -> tuple[float, int]
         evaluate(policies, task, episodes=episodes, seed=SEED, backend=backend)
         rates.append(steps / (time.perf_counter() - t))
     return statistics.median(rates), steps
+
+
+def generic_rates(policies, task, episodes, repeats) -> tuple[float, float, int]:
+    """Steps per second of the Gymnasium path and of the plain loop, same episodes."""
+    steps = int(evaluate(policies, task, episodes=episodes, seed=SEED, details=True,
+                         backend="gymnasium").lengths.sum())
+    engine, loop = [], []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        evaluate(policies, task, episodes=episodes, seed=SEED, backend="gymnasium")
+        engine.append(steps / (time.perf_counter() - t))
+        loop.append(gym_rate(policies, task, episodes, 1)[0])
+    return statistics.median(engine), statistics.median(loop), steps
 
 
 def gym_rate(policies, task, episodes, repeats) -> tuple[float, int]:
@@ -75,6 +94,10 @@ def main() -> None:
     parser.add_argument("--policies", type=int, default=200)
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--gym-episodes", type=int, default=3)
+    parser.add_argument("--generic-policies", type=int, default=20)
+    parser.add_argument("--generic-episodes", type=int, default=5)
+    parser.add_argument("--only-generic", action="store_true",
+                        help="only the Gymnasium path's table")
     args = parser.parse_args()
     env_prefix = "" if "OPENBLAS_CORETYPE" in os.environ else "env -u OPENBLAS_CORETYPE "
     print("command:", env_prefix + " ".join(["python"] + sys.argv))
@@ -86,7 +109,7 @@ def main() -> None:
           "/ 3 (loop) repeats")
     print(f"{'task':16s}{'population':>11s}{'numba steps/s':>15s}{'numpy steps/s':>15s}"
           f"{'gym steps/s':>13s}{'ratio':>7s}{'engine steps':>14s}{'mean length':>13s}")
-    for task in TASKS:
+    for task in () if args.only_generic else TASKS:
         for name, make in (("random", random_policies), ("evolved", evolved_like)):
             policies = make(task, args.policies, seed=1)
             rate, steps = engine_rate(policies, task, args.episodes, args.repeats, "numba")
@@ -95,6 +118,17 @@ def main() -> None:
             mean = steps / (args.policies * args.episodes)
             print(f"{task:16s}{name:>11s}{rate:15,.0f}{array_rate:15,.0f}{g_rate:13,.0f}"
                   f"{rate / g_rate:7.0f}{steps:14,d}{mean:13.1f}")
+    print()
+    print(f"the Gymnasium path: {args.generic_policies} random policies x "
+          f"{args.generic_episodes} episodes, median of {args.repeats} (each repeat runs "
+          "the engine, then the loop)")
+    print(f"{'task':16s}{'engine steps/s':>15s}{'loop steps/s':>14s}{'loop/engine':>13s}"
+          f"{'steps':>10s}")
+    for task in GENERIC_TASKS:
+        policies = random_policies(task, args.generic_policies, seed=1)
+        engine, loop, steps = generic_rates(policies, task, args.generic_episodes,
+                                            args.repeats)
+        print(f"{task:16s}{engine:15,.0f}{loop:14,.0f}{loop / engine:13.2f}{steps:10,d}")
 
 
 if __name__ == "__main__":
