@@ -292,14 +292,16 @@ def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
 # episodes per elite as the best policy's), fewer where episodes are slow to run;
 # test_elites says otherwise.
 TEST_ELITES = 50
-TASK_TEST_ELITES = {"LunarLander-v3": 20}
+GYMNASIUM_TEST_ELITES = 5  # a task on Gymnasium's envs: a thousand episodes cost minutes
 
 
 def _test_elites_limit(config: RunConfig, spec) -> int:
     """How many elites, fittest first, get the held-out test."""
     if config.test_elites is not None:
         return config.test_elites
-    return TASK_TEST_ELITES.get(spec.id, TEST_ELITES)
+    from .engine.evaluate import _kernel_for
+
+    return TEST_ELITES if _kernel_for(spec) is not None else GYMNASIUM_TEST_ELITES
 
 
 def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:

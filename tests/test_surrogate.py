@@ -1,0 +1,125 @@
+"""The surrogate fitness against its definition, and policy iteration built on it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from basil_gp import get_task, make_toolbox, parse
+from basil_gp.algorithms import basil
+from basil_gp.engine import branch_values
+from basil_gp.policy import Policy, Predicate, Rule
+from basil_gp.surrogate import Surrogate, iterate, merge, split, surrogate_search
+from basil_gp.toolbox import derived_defaults, task_defaults
+
+WEAK = parse("if s[2] > 0.0 then 1 else 0")  # CartPole: about 40 steps
+
+
+@pytest.fixture(scope="module")
+def data():
+    return branch_values(WEAK, "CartPole-v1", range(6), stride=2)
+
+
+def test_the_gain_is_the_summed_advantages_of_the_new_actions(data):
+    other = parse("if s[3] > 0.0 then 1 else 0")
+    s = Surrogate(data, WEAK, lam=1.0)
+    own = np.array([WEAK.act(o) for o in data.obs])
+    new = np.array([other.act(o) for o in data.obs])
+    rows = np.arange(len(own))
+    expected = (data.returns[rows, new] - data.returns[rows, own]).sum() * 2 / 6
+    assert s.gain(WEAK) == 0.0
+    assert s.gain(other) == pytest.approx(expected, rel=1e-12)
+    assert s.fitness(other) == pytest.approx(expected - 1.0, rel=1e-12)
+
+
+rule = st.builds(
+    lambda preds, action: Rule(tuple(preds), action),
+    st.lists(st.builds(Predicate, st.integers(0, 3), st.sampled_from("<>"),
+                       st.sampled_from([-0.5, -0.05, 0.0, 0.02, 0.3, 1.0])),
+             min_size=1, max_size=3),
+    st.integers(0, 1),
+)
+
+
+@given(st.lists(rule, min_size=1, max_size=4), st.integers(0, 1))
+@settings(max_examples=60, deadline=None)
+def test_the_surrogates_actions_are_policy_act(data, rules, fallback):
+    policy = Policy(rules, fallback)
+    s = Surrogate(data, WEAK, lam=0.0)
+    assert s.actions(policy).tolist() == [policy.act(o) for o in data.obs]
+
+
+def test_a_trust_radius_refuses_larger_changes(data):
+    flip = parse("if s[2] > 0.0 then 0 else 1")  # acts otherwise everywhere
+    s = Surrogate(data, WEAK, lam=1.0, max_change=0.1)
+    assert s.changed(flip) == 1.0 and s.fitness(flip) == -math.inf
+    assert s.fitness(WEAK) == -1.0
+
+
+def test_surrogate_search_proposes_distinct_better_policies_in_the_search_space(data):
+    tb = make_toolbox("CartPole-v1", seed=0)
+    s = Surrogate(data, WEAK, lam=1.0)
+    found = surrogate_search(WEAK, s, tb, population=40, generations=5, k=6)
+    assert 0 < len(found) <= 6
+    fitness = [s.fitness(p) for p in found]
+    assert fitness == sorted(fitness, reverse=True) and fitness[0] > s.fitness(WEAK)
+    signatures = {s.actions(p).tobytes() for p in found}
+    assert len(signatures) == len(found) and s.actions(WEAK).tobytes() not in signatures
+    assert all(tb.space.admits(p) for p in found)
+
+
+def test_split_and_merge_keep_every_point(data):
+    halves = [split(data, 0), split(data, 1)]
+    assert [h.episodes for h in halves] == [3, 3]
+    assert sum(len(h.obs) for h in halves) == len(data.obs)
+    both = merge(*halves)
+    assert both.episodes == 6 and len(both.obs) == len(data.obs)
+    assert np.array_equal(np.sort(both.returns, axis=None), np.sort(data.returns, axis=None))
+
+
+def test_iterate_improves_a_weak_policy_and_says_so():
+    tb = make_toolbox("CartPole-v1", seed=0)
+    better, record = iterate(WEAK, tb, episodes=8, race=20)
+    assert set(record) == {"move", "predicted", "gain", "accepted"}
+    assert record["accepted"] and record["gain"] > 0
+    assert better is not WEAK and better.n_episodes == 40
+    assert better.mean_return > 100  # WEAK lasts about 40 steps
+
+
+def test_the_algorithm_iterates_every_k_generations_and_breeds_from_the_result():
+    tb = make_toolbox("CartPole-v1", seed=1, iterate_every=2)
+    calls = []
+    good = parse("if s[3] > 0.0 then 1 else 0")
+
+    def fake_iterate(policy, gen):
+        calls.append(gen)
+        child = Policy(list(good), good.fallback)
+        tb.evaluate_population([child], gen)
+        return child
+
+    tb.iterate = fake_iterate
+    archive, _ = basil(tb.population(n=10), tb, tb.archive(), ngen=4, cxpb=0.5, mutpb=0.9,
+                       n_elites=3, verbose=False)
+    assert calls == [2, 4]
+    assert any(str(e) == str(good) for e in archive)
+
+
+def test_a_task_without_a_kernel_gets_policy_iteration_by_default():
+    lander = task_defaults("LunarLander-v3")
+    assert (lander["iterate_every"], lander["branch_hold"], lander["branch_horizon"]) == (
+        1, 15, 60)
+    assert task_defaults("CartPole-v1")["iterate_every"] == 0
+
+    import gymnasium as gym
+
+    def no_fps():
+        env = gym.make("CartPole-v1")
+        env.unwrapped.metadata = {}
+        return env
+
+    assert derived_defaults(get_task(no_fps)) == dict(
+        iterate_every=1, branch_points=24, branch_hold=1, branch_horizon=0)
