@@ -769,7 +769,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--test-elites",
         dest="test_elites",
         type=int,
-        help="held-out test of only the N fittest elites in archive.json (50; on Gymnasium's envs 5)",
+        help="held-out test of only the N fittest elites in archive.json "
+        "(50; on Gymnasium's envs 5)",
     )
     p.add_argument(
         "--checkpoint-every",
