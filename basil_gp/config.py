@@ -87,11 +87,11 @@ class RunConfig:
             >>> c.population, c.generations
             (60, 10)
         """
-        from .engine.evaluate import _kernel_for
+        from .engine.evaluate import task_kernel
 
         if None not in (self.population, self.generations, self.workers):
             return self
-        native = _kernel_for(spec if spec is not None else self.task()) is not None
+        native = task_kernel(spec if spec is not None else self.task()) is not None
         population, generations = RUN_DEFAULTS["native" if native else "gymnasium"]
         workers = 1 if native else (os.cpu_count() or 1)
         return replace(

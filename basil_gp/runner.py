@@ -299,9 +299,9 @@ def _test_elites_limit(config: RunConfig, spec) -> int:
     """How many elites, fittest first, get the held-out test."""
     if config.test_elites is not None:
         return config.test_elites
-    from .engine.evaluate import _kernel_for
+    from .engine.evaluate import task_kernel
 
-    return TEST_ELITES if _kernel_for(spec) is not None else GYMNASIUM_TEST_ELITES
+    return TEST_ELITES if task_kernel(spec) is not None else GYMNASIUM_TEST_ELITES
 
 
 def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:

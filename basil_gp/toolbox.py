@@ -109,9 +109,9 @@ def derived_defaults(spec: TaskSpec) -> dict:
         >>> derived_defaults(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}))
         {'iterate_every': 1, 'branch_points': 24, 'branch_hold': 15, 'branch_horizon': 60}
     """
-    from .engine.evaluate import _kernel_for
+    from .engine.evaluate import task_kernel
 
-    if _kernel_for(spec) is not None:
+    if task_kernel(spec) is not None:
         return {}
     hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
     horizon = round(HORIZON_SECONDS * spec.fps) if spec.fps else 0

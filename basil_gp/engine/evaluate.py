@@ -126,7 +126,7 @@ def evaluate(
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     compiled = compile_policies(policies)
-    kernel = _kernel_for(spec) if backend != "gymnasium" else None
+    kernel = task_kernel(spec) if backend != "gymnasium" else None
     if kernel is not None:
         if backend != "numpy" and _compiled_ready(backend):
             from .jit import rollout_jit
@@ -256,7 +256,7 @@ def branch_values(
     if backend not in ("auto", "gymnasium"):
         raise ValueError(f"backend must be 'auto' or 'gymnasium', got {backend!r}")
     seeds = [operator.index(s) for s in seeds]
-    kernel = _kernel_for(spec) if backend == "auto" else None
+    kernel = task_kernel(spec) if backend == "auto" else None
     native = hold == 1 and max_points is None and horizon is None
     if kernel is not None and native and _compiled_ready("auto"):
         from .jit import branch_values_jit
@@ -283,7 +283,7 @@ def warm_up(task: str | TaskSpec) -> None:
         >>> warm_up("CartPole-v1")
     """
     spec = get_task(task)
-    if _kernel_for(spec) is not None:
+    if task_kernel(spec) is not None:
         evaluate([Policy([], 0)], spec, episodes=1)
 
 
@@ -325,8 +325,14 @@ def _positive_int(value, name: str) -> int:
     raise ValueError(f"{name} must be a positive int, got {value!r}")
 
 
-def _kernel_for(spec: TaskSpec):
-    """The native kernel of ``spec``, if it has one that fits its spaces."""
+def task_kernel(spec: TaskSpec):
+    """The native kernel ``spec`` runs on, if it has one that fits its spaces; ``None``
+    for a task that runs on Gymnasium's own envs.
+
+    Example:
+        >>> task_kernel(get_task("Acrobot-v1")).__name__, task_kernel(get_task("LunarLander-v3"))
+        ('AcrobotKernel', None)
+    """
     kernel = native_kernel(spec)
     if kernel is None or (spec.obs_dim, spec.n_actions) != (kernel.obs_dim, kernel.n_actions):
         return None
