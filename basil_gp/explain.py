@@ -20,7 +20,7 @@ from .language import format_number
 from .policy import Policy, Rule
 from .tasks import TaskSpec, check_policy_fits, get_task
 
-TEST_SEED = 1_000_000  # the reported held-out test episodes start here (see DESIGN.md)
+TEST_SEED = 1_000_000  # the reported held-out test episodes start here
 
 
 # -- one episode -----------------------------------------------------------------------

@@ -71,7 +71,7 @@ _KNOWN: dict[str, dict] = {
         ),
         action_names=("noop", "fire_left", "fire_main", "fire_right"),
         # Covering the 1st to 99th percentiles of the states Gymnasium's heuristic lander
-        # visits, on steps fine enough for control (issue 9).
+        # visits, on steps fine enough for control.
         ranges=(
             (-1.0, 1.0, 0.05),
             (-0.1, 1.5, 0.05),

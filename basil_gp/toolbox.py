@@ -30,7 +30,7 @@ TASK_DEFAULTS: dict[str, dict] = {
     # 500; cut at 200, a generation costs about a quarter less (README, Results)
     "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50, horizon=200),
     # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so more
-    # episodes, fewer validation episodes, room for a heuristic's rules (issue 9).
+    # episodes, fewer validation episodes, room for a heuristic's rules.
     "LunarLander-v3": dict(
         max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
     ),

@@ -5,7 +5,7 @@ the hand-written policy ``bench/lunarlander_seed.basil`` plus its mutants, and p
 the command, the machine and its load, one line a generation, the best policy's mean ±
 std over 1,000 held-out test episodes (reset seeds 1,000,000 + i), its rules and
 predicates, the search wall time and the generations; the hand-written seed is tested
-on the same episodes beside it. Target (issue 9): mean >= 200 with at most 12 rules in
+on the same episodes beside it. Target: mean >= 200 with at most 12 rules in
 under 30 minutes of search.
 
     python bench/lunarlander.py                      # the benchmark (about 30 minutes)
