@@ -77,7 +77,7 @@ class RunConfig:
     def with_defaults(self, spec=None) -> RunConfig:
         """The config with the population, generations and workers its task defaults
         to set: 200 policies, up to 500 generations and one process on a native kernel;
-        60, 40 and every core on Gymnasium's own envs, where a generation costs about a
+        60, 35 and every core on Gymnasium's own envs, where a generation costs about a
         hundred times more (LunarLander-v3: 60 policies x 20 episodes and a round of
         policy iteration, about 15 s on two cores). The archive is the same at any
         worker count.
@@ -237,7 +237,7 @@ def _is_number(value) -> bool:
 
 
 # (population, generations) by where a task runs
-RUN_DEFAULTS = {"native": (200, 500), "gymnasium": (60, 40)}
+RUN_DEFAULTS = {"native": (200, 500), "gymnasium": (60, 35)}
 
 _ALIASES = {"lambda": "lam", "max-rules": "max_rules", "env-kwargs": "env_kwargs"}
 

@@ -120,7 +120,7 @@ def surrogate_search(
 
     Returns:
         Up to ``k`` policies, best surrogate fitness first, none acting as ``policy``
-        does on every recorded state.
+        does on every recorded state, none outside the surrogate's trust radius.
     """
     rng = toolbox.rng
     pool = [Policy(list(p), p.fallback) for p in [policy, *(starts or [])]]
@@ -157,7 +157,8 @@ def surrogate_search(
         ranked.sort(key=lambda item: item[0], reverse=True)
     own = surrogate.actions(policy).tobytes()
     best = sorted(
-        (item for key, item in scored.items() if key != own), key=lambda item: -item[0]
+        (item for key, item in scored.items() if key != own and item[0] > -np.inf),
+        key=lambda item: -item[0],
     )
     return [p for _, p in best[:k]]
 

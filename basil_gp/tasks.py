@@ -511,9 +511,11 @@ def threshold_sets(
 ) -> tuple[tuple[float, ...], ...]:
     """Per state variable, the sorted values a predicate threshold may take.
 
-    Known tasks use their documented useful ranges; other tasks use the observation
-    bounds where finite and sensible, otherwise the range seen in short random rollouts
-    (1st to 99th percentile). Values are evenly spaced on a round step.
+    Known tasks use their documented useful ranges; any other task the range of the
+    states short random rollouts visit (1st to 99th percentile, within the observation
+    bounds), as the first generation's policies do, or the bounds where a variable does
+    not move in them and they are finite and sensible. Values are evenly spaced on a
+    round step.
 
     Example:
         >>> sets = threshold_sets("CartPole-v1")
@@ -525,11 +527,11 @@ def threshold_sets(
         return tuple(_grid(lo, hi, step) for lo, hi, step in spec.ranges)
     low = np.array(spec.obs_low, dtype=float)
     high = np.array(spec.obs_high, dtype=float)
-    unbounded = ~(np.isfinite(low) & np.isfinite(high) & (high - low < 1e3))
-    if unbounded.any():
-        seen_lo, seen_hi = _rollout_range(spec, seed=seed, episodes=episodes)
-        low = np.where(unbounded, seen_lo, low)
-        high = np.where(unbounded, seen_hi, high)
+    bounded = np.isfinite(low) & np.isfinite(high) & (high - low < 1e3)
+    seen_lo, seen_hi = _rollout_range(spec, seed=seed, episodes=episodes)
+    moves = seen_hi > seen_lo
+    low = np.where(moves, np.maximum(seen_lo, low), np.where(bounded, low, seen_lo))
+    high = np.where(moves, np.minimum(seen_hi, high), np.where(bounded, high, seen_hi))
     sets = []
     for lo, hi in zip(low, high):
         step = _nice_step((hi - lo) / (n - 1)) if hi > lo else 1.0
