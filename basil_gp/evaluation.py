@@ -172,6 +172,8 @@ class Evaluator:
             fitness is then a mean return over truncated episodes. :meth:`returns`
             keeps the task's limit unless told otherwise.
         backend: how episodes run (:func:`~basil_gp.evaluate`'s ``backend``).
+        jobs: the fewest jobs a call of :meth:`returns` is split into (the workers of
+            its ``map`` times a few; 1: no split of the episodes).
 
     Example:
         >>> from basil_gp import parse
@@ -191,6 +193,7 @@ class Evaluator:
     max_batch: int | None = None
     horizon: int | None = None
     backend: str = "auto"
+    jobs: int = 1
 
     def fitness(self, mean_return: float, policy: Policy) -> float:
         """Mean return − λ · predicates."""
@@ -207,21 +210,33 @@ class Evaluator:
         """Returns ``[P, E]`` and behaviours (or ``None``), chunked through ``map``.
 
         ``behaviour`` overrides the evaluator's own setting for this call; ``max_steps``
-        is the episodes' time limit (``None``: the task's own).
+        is the episodes' time limit (``None``: the task's own). Where the policies make
+        fewer chunks than ``jobs`` (a race of a few policies, a validation of one), the
+        episodes are split too, so that every worker has some; the returns are the
+        same either way.
         """
         behaviour = self.behaviour if behaviour is None else behaviour
         plain = [Policy(p, p.fallback) for p in policies]  # no fitness travels to workers
         size = self.chunk_size or max(len(plain), 1)
         seeds = np.asarray(seeds, dtype=np.int64)
+        groups = [plain[i : i + size] for i in range(0, len(plain), size)]
+        if not groups:
+            return np.zeros((0, len(seeds))), None
+        parts = 1  # a behaviour is a mean over all of a policy's episodes: never split
+        if not behaviour and len(groups) < self.jobs:
+            parts = max(1, min(len(seeds), -(-self.jobs // len(groups))))
+        episode_parts = np.array_split(seeds, parts)
         jobs = [
-            (self.task, plain[i : i + size], seeds, behaviour, self.max_batch, max_steps,
-             self.backend)
-            for i in range(0, len(plain), size)
+            (self.task, group, part, behaviour, self.max_batch, max_steps, self.backend)
+            for group in groups
+            for part in episode_parts
         ]
         results = list(map(rollout_chunk, jobs))
-        if not results:
-            return np.zeros((0, len(seeds))), None
-        returns = np.concatenate([r for r, _ in results], axis=0)
+        rows = [
+            np.concatenate([r for r, _ in results[g * parts : (g + 1) * parts]], axis=1)
+            for g in range(len(groups))
+        ]
+        returns = np.concatenate(rows, axis=0)
         states = np.concatenate([b for _, b in results]) if behaviour else None
         return returns, states
 

@@ -26,7 +26,7 @@ from .evaluation import test_seeds
 from .improve import improve
 from .io import write_atomic
 from .language import unparse
-from .parallel import chunk_size_for, n_workers
+from .parallel import CHUNKS_PER_WORKER, chunk_size_for, n_workers
 from .policy import Policy
 from .tasks import check_policy_fits
 from .toolbox import make_toolbox
@@ -145,8 +145,10 @@ def evolve(
     config = config.with_defaults(spec)
     config.check()
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
+    jobs = n_workers(map) * CHUNKS_PER_WORKER if map is not None else 1
     toolbox = make_toolbox(
-        spec, seed=config.seed, map=map, chunk_size=chunk_size, **config.toolbox_settings()
+        spec, seed=config.seed, map=map, chunk_size=chunk_size, jobs=jobs,
+        **config.toolbox_settings()
     )
     patience = config.patience if config.patience is not None else _default_patience(spec)
     finished = False

@@ -58,6 +58,7 @@ BASE_DEFAULTS = dict(
     mutation_weights=None,
     tournsize=3,
     chunk_size=0,
+    jobs=1,
     max_batch=None,
     target=None,
     improve_every=0,
@@ -174,6 +175,9 @@ def make_toolbox(
             episode, hold each action ``h`` steps and count ``t`` steps after (0: to
             the end; :func:`~basil_gp.engine.branch_values`: the tasks without a
             native kernel branch by replay, at Gymnasium's speed).
+            ``chunk_size=c, jobs=j``: evaluations go to ``map`` as chunks of ``c``
+            policies, their episodes split too where that makes fewer than ``j``
+            jobs (a race, a validation); 0 and 1: all in one job.
             ``backend="gymnasium"``: run even a task with a native kernel on
             Gymnasium's own environments (the same returns, so the same archive).
 
@@ -214,6 +218,7 @@ def make_toolbox(
         lam=float(cfg["lam"]),
         behaviour=bool(getattr(descriptor, "needs_behaviour", False)),
         chunk_size=int(cfg["chunk_size"]),
+        jobs=int(cfg["jobs"]),
         max_batch=cfg["max_batch"],
         horizon=cfg["horizon"] or None,
         backend=cfg["backend"],
@@ -273,6 +278,7 @@ def _check_config(cfg: dict) -> None:
     for key in ("n_rules", "init_rules", "max_batch"):
         positive_int(key)
     positive_int("chunk_size", 0)
+    positive_int("jobs")
     positive_int("improve_every", 0)
     positive_int("iterate_every", 0)
     positive_int("confirm", 0)

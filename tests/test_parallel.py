@@ -292,3 +292,26 @@ def test_dask_unreachable_scheduler_fails_fast():
     assert time.monotonic() - started < 15
     with pytest.raises(bg.ConfigError, match="not a Dask scheduler address"):
         DaskMap("not a url")
+
+
+def test_few_policies_split_their_episodes_over_the_jobs_with_the_same_returns():
+    from basil_gp import parse
+    from basil_gp.evaluation import Evaluator
+
+    policies = [parse("if s[2] > 0 then 1 else 0"), parse("if s[3] > 0 then 1 else 0")]
+    seen = []
+
+    def recording_map(func, jobs):
+        jobs = list(jobs)
+        seen.append([(len(job[1]), len(job[2])) for job in jobs])
+        return map(func, jobs)
+
+    one = Evaluator("CartPole-v1").returns(policies, range(10))[0]
+    split, _ = Evaluator("CartPole-v1", chunk_size=1, jobs=4).returns(
+        policies, range(10), map=recording_map)
+    assert np.array_equal(one, split)
+    assert seen == [[(1, 5), (1, 5), (1, 5), (1, 5)]]
+    # a behaviour is a mean over all of a policy's episodes: those are never split
+    Evaluator("CartPole-v1", chunk_size=1, jobs=4).returns(
+        policies, range(10), map=recording_map, behaviour=True)
+    assert seen[-1] == [(1, 10), (1, 10)]
