@@ -320,6 +320,10 @@ def run_evolve(args: argparse.Namespace) -> int:
     mode = "quiet" if args.quiet else ("bar" if sys.stderr.isatty() else "log")
     if mode != "quiet" and not args.resume:
         print(_settings_line(config), file=sys.stderr)
+    if mode != "quiet" and (config.dask or (config.workers or 1) > 1):
+        note = _parallel_note(config)
+        if note:
+            print(note, file=sys.stderr)
     work_map = _make_map(config.workers, config.dask, args.dask_timeout, args.dask_logs)
     progress = Progress(config.generations, mode)
     try:
@@ -365,6 +369,27 @@ def _settings_line(config) -> str:
     workers = f"{config.workers} worker{'s' if config.workers != 1 else ''}"
     return (f"basil evolve: {spec.id} {where}: population {config.population}, up to "
             f"{config.generations} generations, {workers}; {shown}")
+
+
+def _parallel_note(config) -> str | None:
+    """A warning where worker processes cannot pay off: a task on a native kernel
+    evaluates a generation in milliseconds, less than a round trip to the workers.
+
+    Example:
+        >>> from basil_gp.config import RunConfig
+        >>> print(_parallel_note(RunConfig(env="CartPole-v1", workers=2)))  # doctest: +ELLIPSIS
+        basil evolve: note: CartPole-v1 runs on a compiled kernel...
+    """
+    from .engine.evaluate import task_kernel
+
+    if task_kernel(config.task()) is None:
+        return None
+    return (
+        f"basil evolve: note: {config.task().id} runs on a compiled kernel, a generation in "
+        "milliseconds, which a round trip to worker processes or a Dask cluster can cost "
+        "more than it saves (python bench/scaling.py measures it); workers pay off on "
+        "tasks that run on Gymnasium's envs"
+    )
 
 
 def _warm_up(env, progress: Progress, after: float = 1.0) -> None:
