@@ -1,8 +1,9 @@
 """BASIL on CartPole-v1, MountainCar-v0 and Acrobot-v1 with the defaults of
 ``basil evolve ENV --seed S``, 5 seeds each, on one core.
 
-Prints per task: the median search wall time, generations, the best policy's rules and
-predicates, and its mean ± std over 1,000 held-out test episodes (seeds 1,000,000 + i).
+Prints every seed's figures, then per task: the median search wall time, generations, the
+best policy's rules and predicates, its mean ± std over 1,000 held-out test episodes
+(seeds 1,000,000 + i), and the worst seed beside the median.
 
     python bench/evolve.py [--seeds 5] [--tasks CartPole-v1 ...] [--set KEY=VALUE ...]
 
@@ -74,8 +75,11 @@ def run_task(task: str, seeds: int, **settings) -> list[dict]:
 
 def median_row(task: str, runs: list[dict]) -> str:
     mid = median_run(runs)
+    worst = min(runs, key=lambda r: r["test_mean"])
     return (
-        f"| {task} | {mid['test_mean']:.2f} ± {mid['test_std']:.2f} | {mid['rules']} | "
+        f"| {task} | {mid['test_mean']:.2f} ± {mid['test_std']:.2f} | "
+        f"{worst['test_mean']:.2f} (seed {worst['seed']}, {worst['rules']} rules, "
+        f"{worst['predicates']} predicates) | {mid['rules']} | "
         f"{mid['predicates']} | {statistics.median(r['generations'] for r in runs):.0f} | "
         f"{statistics.median(r['wall_time'] for r in runs):.2f} s |"
     )
@@ -110,9 +114,9 @@ def main() -> None:
         print(f"  median-seed policy for {task}:")
         print("    " + median_run(runs)["policy"].replace("\n", "\n    ").rstrip())
     print()
-    print("| task | held-out test mean ± std (median seed) | rules | predicates | "
+    print("| task | held-out test mean ± std (median seed) | worst seed | rules | predicates | "
           "generations (median) | search wall time (median) |")
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     print("\n".join(rows))
 
 
