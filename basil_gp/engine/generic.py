@@ -98,13 +98,11 @@ def rollout_generic(
         obs = np.zeros((n_envs, d))
         for i, env in enumerate(envs):
             obs[i] = env.reset(seed=seeds[slot[i] % n_ep])[0]
-        batch = None
+        batch = PolicyBatch(compiled, slot // n_ep, d, np.float64)
         while True:
             active = slot < total
             if not active.any():
                 break
-            if batch is None:
-                batch = PolicyBatch(compiled, np.where(active, slot, 0) // n_ep, d, np.float64)
             ext = extend_observations(np.ascontiguousarray(obs.T))
             rules = batch.decide(ext)
             flat = batch.rule_base + rules
@@ -143,8 +141,9 @@ def rollout_generic(
                 next_item += 1
                 if slot[i] < total:
                     obs[i] = envs[i].reset(seed=seeds[slot[i] % n_ep])[0]
-            if finished:
-                batch = None
+            renewed = [i for i in finished if slot[i] < total]
+            if renewed:  # only those copies' columns change
+                batch.assign(np.array(renewed), slot[renewed] // n_ep)
     finally:
         for env in envs:
             env.close()
