@@ -8,8 +8,9 @@ step loop would, whatever the others do, and a copy with nothing left to run is 
 stepped again. The policies decide for all copies at once (one batched decision a
 step); rewards are summed in float64 in step order.
 
-Nothing here holds an environment between calls: a worker process given a task and
-policies builds its own (:meth:`~basil_gp.TaskSpec.make_env`; the task pickles).
+A worker process given a task and policies builds its own copies
+(:meth:`~basil_gp.TaskSpec.make_env`; the task pickles) and keeps them for its next
+call: every episode starts with ``reset(seed=...)``.
 """
 
 from __future__ import annotations
@@ -86,7 +87,7 @@ def rollout_generic(
         return (result, checked) if scripted else result
     spec = get_task(task)
     d = spec.obs_dim
-    envs = [spec.make_env(max_episode_steps=max_steps) for _ in range(n_envs)]
+    envs = env_copies(spec, n_envs, max_steps)
     try:
         stats = (np.zeros((total, d)), np.full((total, d), np.inf), np.full((total, d), -np.inf))
         slot = np.arange(n_envs)  # queue item of each copy; >= total: idle
@@ -144,11 +145,33 @@ def rollout_generic(
             renewed = [i for i in finished if slot[i] < total]
             if renewed:  # only those copies' columns change
                 batch.assign(np.array(renewed), slot[renewed] // n_ep)
-    finally:
+    except BaseException:
+        _COPIES.pop((spec, max_steps), None)  # a copy may be mid-episode: never reuse it
         for env in envs:
             env.close()
+        raise
     result = _result(returns, lengths, n_pol, n_ep, counts, stats, details)
     return (result, checked) if scripted else result
+
+
+_COPIES: dict = {}  # (task, time limit) -> env copies kept for the next call
+
+
+def env_copies(spec: TaskSpec, n: int, max_steps: int | None) -> list:
+    """``n`` copies of the task's env with time limit ``max_steps``, kept between calls
+    in this process (making a Gymnasium env can cost more than a short episode); each
+    episode starts with ``reset(seed=...)``, so nothing carries over.
+
+    Example:
+        >>> from basil_gp.tasks import get_task
+        >>> spec = get_task("CartPole-v1")
+        >>> env_copies(spec, 2, 500)[0] is env_copies(spec, 3, 500)[0]
+        True
+    """
+    copies = _COPIES.setdefault((spec, max_steps), [])
+    while len(copies) < n:
+        copies.append(spec.make_env(max_episode_steps=max_steps))
+    return copies[:n]
 
 
 def _running_stats(n_envs: int, d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
