@@ -15,6 +15,7 @@ call: every episode starts with ``reset(seed=...)``.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 
 import numpy as np
@@ -146,7 +147,8 @@ def rollout_generic(
             if renewed:  # only those copies' columns change
                 batch.assign(np.array(renewed), slot[renewed] // n_ep)
     except BaseException:
-        _COPIES.pop((spec, max_steps), None)  # a copy may be mid-episode: never reuse it
+        # a copy may be mid-episode: never reuse it
+        _COPIES.pop((threading.get_ident(), spec, max_steps), None)
         for env in envs:
             env.close()
         raise
@@ -154,12 +156,12 @@ def rollout_generic(
     return (result, checked) if scripted else result
 
 
-_COPIES: dict = {}  # (task, time limit) -> env copies kept for the next call
+_COPIES: dict = {}  # (thread, task, time limit) -> env copies kept for the next call
 
 
 def env_copies(spec: TaskSpec, n: int, max_steps: int | None) -> list:
     """``n`` copies of the task's env with time limit ``max_steps``, kept between calls
-    in this process (making a Gymnasium env can cost more than a short episode); each
+    by this thread (making a Gymnasium env can cost more than a short episode); each
     episode starts with ``reset(seed=...)``, so nothing carries over.
 
     Example:
@@ -168,7 +170,7 @@ def env_copies(spec: TaskSpec, n: int, max_steps: int | None) -> list:
         >>> env_copies(spec, 2, 500)[0] is env_copies(spec, 3, 500)[0]
         True
     """
-    copies = _COPIES.setdefault((spec, max_steps), [])
+    copies = _COPIES.setdefault((threading.get_ident(), spec, max_steps), [])
     while len(copies) < n:
         copies.append(spec.make_env(max_episode_steps=max_steps))
     return copies[:n]
