@@ -483,11 +483,14 @@ def _quiet_dask_logs() -> None:
     went wrong in one message; ``--dask-logs`` keeps them."""
     import logging
 
-    for name in ("distributed", "asyncio", "tornado"):
-        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
     import dask
+    import distributed  # noqa: F401  (its import configures its loggers: quiet them after)
 
     dask.config.set({"distributed.logging.distributed": "critical"})
+    prefixes = ("distributed", "asyncio", "tornado")
+    names = [n for n in logging.root.manager.loggerDict if n.startswith(prefixes)]
+    for name in (*prefixes, *names):  # child loggers given levels of their own too
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 @command("show")
