@@ -188,21 +188,6 @@ def split(data: BranchValues, part: int, parts: int = 2) -> BranchValues:
     )
 
 
-def merge(first: BranchValues, second: BranchValues) -> BranchValues:
-    """The points of both (the episodes of ``second`` numbered after ``first``'s)."""
-    return BranchValues(
-        obs=np.concatenate([first.obs, second.obs]),
-        returns=np.concatenate([first.returns, second.returns]),
-        episode=np.concatenate([first.episode, np.asarray(second.episode) + first.episodes]),
-        step=np.concatenate([first.step, second.step]),
-        episodes=first.episodes + second.episodes,
-        stride=first.stride,
-        weight=np.concatenate([first.weights(), second.weights()]),
-        exact=first.exact and second.exact,
-        hold=first.hold,
-    )
-
-
 TRUST = (0.02, 0.05, 0.1)  # shares of the recorded states a proposal may act otherwise on
 
 

@@ -13,7 +13,7 @@ from basil_gp import get_task, make_toolbox, parse
 from basil_gp.algorithms import basil
 from basil_gp.engine import branch_values
 from basil_gp.policy import Policy, Predicate, Rule
-from basil_gp.surrogate import Surrogate, iterate, merge, split, surrogate_search
+from basil_gp.surrogate import Surrogate, iterate, split, surrogate_search
 from basil_gp.toolbox import derived_defaults, task_defaults
 
 WEAK = parse("if s[2] > 0.0 then 1 else 0")  # CartPole: about 40 steps
@@ -72,13 +72,13 @@ def test_surrogate_search_proposes_distinct_better_policies_in_the_search_space(
     assert all(tb.space.admits(p) for p in found)
 
 
-def test_split_and_merge_keep_every_point(data):
+def test_the_halves_of_a_split_keep_every_point(data):
     halves = [split(data, 0), split(data, 1)]
     assert [h.episodes for h in halves] == [3, 3]
     assert sum(len(h.obs) for h in halves) == len(data.obs)
-    both = merge(*halves)
-    assert both.episodes == 6 and len(both.obs) == len(data.obs)
-    assert np.array_equal(np.sort(both.returns, axis=None), np.sort(data.returns, axis=None))
+    both = np.concatenate([h.returns for h in halves])
+    assert sum(h.episodes for h in halves) == 6 and len(both) == len(data.obs)
+    assert np.array_equal(np.sort(both, axis=None), np.sort(data.returns, axis=None))
 
 
 def test_iterate_improves_a_weak_policy_and_says_so():

@@ -21,7 +21,7 @@ import numpy as np
 from ..policy import Policy
 from ..tasks import TaskSpec, get_task
 from .compiled import compile_policies
-from .generic import rollout_generic
+from .generic import env_copies, rollout_generic
 
 GENERIC_BATCH = 32  # environment copies stepped together
 
@@ -166,20 +166,17 @@ def record_episode(policy: Policy, spec: TaskSpec, seed: int, max_steps: int):
         >>> obs.shape, int(actions[0]), float(rewards.sum())
         ((41, 4), 0, 41.0)
     """
-    env = spec.make_env(max_episode_steps=max_steps)
-    try:
-        ob, _ = env.reset(seed=int(seed))
-        obs, actions, rewards = [], [], []
-        while True:
-            a = policy.act(ob)
-            obs.append(ob)
-            actions.append(a)
-            ob, reward, terminated, truncated, _ = env.step(a)
-            rewards.append(float(reward))
-            if terminated or truncated:
-                break
-    finally:
-        env.close()
+    env = env_copies(spec, 1, max_steps)[0]  # the copies the branches step, kept
+    ob, _ = env.reset(seed=int(seed))
+    obs, actions, rewards = [], [], []
+    while True:
+        a = policy.act(ob)
+        obs.append(ob)
+        actions.append(a)
+        ob, reward, terminated, truncated, _ = env.step(a)
+        rewards.append(float(reward))
+        if terminated or truncated:
+            break
     return (np.array(obs), np.array(actions, dtype=np.int64), np.array(rewards))
 
 
