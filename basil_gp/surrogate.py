@@ -30,17 +30,20 @@ from collections.abc import Sequence
 import numpy as np
 
 from .engine import BranchValues
-from .policy import Policy, Predicate
+from .policy import OPS, Policy, Predicate, Rule
 
 
 class Surrogate:
     """The estimated gain in return of any policy over ``π``, on the states of one set of
     branch values of ``π``.
 
-    ``gain(π') = mean over episodes of Σ weight · (Q[s, π'(s)] − Q[s, π(s)])`` over the
-    recorded states ``s``; ``fitness`` subtracts λ · predicates. With actions held ``h``
-    steps (``BranchValues.hold``), each advantage is divided by ``h``: it measures ``h``
-    changed decisions.
+    ``gain(π') = mean over episodes of Σ weight · (Q[s, π'(s)] − V(s))`` over the
+    recorded states ``s`` where ``π'`` acts otherwise than ``π``, ``V(s)`` the return
+    of following ``π`` there (``BranchValues.follow``); ``fitness`` subtracts
+    λ · predicates. With actions held ``h`` steps (``BranchValues.hold``), each
+    advantage is divided by ``h``: it measures ``h`` changed decisions. The baseline is
+    ``π`` followed, not ``π``'s own action held: a policy that pulses an engine for a
+    step or two would otherwise look worse than any alternative held as long.
 
     Args:
         data: branch values of ``policy``.
@@ -58,6 +61,9 @@ class Surrogate:
         self._rows = np.arange(len(self.obs))
         self._masks: dict[Predicate, np.ndarray] = {}
         self.own = self.actions(policy)
+        if data.follow is not None:
+            self.q = self.q.copy()
+            self.q[self._rows, self.own] = np.asarray(data.follow, dtype=np.float64)
         self._own_q = self.q[self._rows, self.own]
         self.max_change = max_change
 
@@ -93,9 +99,7 @@ class Surrogate:
     def _mask(self, pred: Predicate) -> np.ndarray:
         mask = self._masks.get(pred)
         if mask is None:
-            column = self.obs[:, pred.dim]
-            mask = column > pred.threshold if pred.op == ">" else column < pred.threshold
-            self._masks[pred] = mask
+            mask = self._masks[pred] = _holds(pred, self.obs)
         return mask
 
 
@@ -163,6 +167,112 @@ def surrogate_search(
     return [p for _, p in best[:k]]
 
 
+def insertions(
+    policy: Policy,
+    surrogate: Surrogate,
+    space,
+    *,
+    trust: Sequence[float] = (1.0,),
+    k: int = 8,
+) -> list[Policy]:
+    """The ``k`` best policies, by ``surrogate``'s fitness, made by inserting one rule
+    into ``policy``, for each trust radius in ``trust``.
+
+    The search is exhaustive over where the rule goes, its action and its condition
+    (one predicate, or two where ``space`` allows it, with the space's thresholds): a
+    rule inserted at position ``i`` changes the action only at the states no earlier
+    rule decides and its condition holds, so every candidate's gain is a sum of
+    advantages over a mask, and all conditions of a position and action are scored
+    by one matrix product. The random operators of :func:`surrogate_search` rarely
+    draw the one rule of thousands that brakes near the ground; this finds it.
+
+    Returns:
+        Up to ``k`` policies per radius that gain by the surrogate (best first), none
+        acting alike on every recorded state, none with more rules than ``space``
+        allows.
+    """
+    if len(policy) >= space.max_rules:
+        return []
+    obs, q, own = surrogate.obs, surrogate.q, surrogate.own
+    n, n_actions = q.shape
+    if n == 0:
+        return []
+    preds, masks = _predicate_masks(space, obs)
+    if not preds:
+        return []
+    m = masks.astype(np.float64)
+    adv = (q - surrogate._own_q[:, None]) * (surrogate.weight / surrogate.n_episodes)[:, None]
+    pairs = space.max_predicates >= 2
+    upper = np.triu(np.ones((len(preds), len(preds)), dtype=bool), 1) if pairs else None
+    open_ = ~np.zeros(n, dtype=bool)  # states no rule before the insertion point decides
+    found: list[tuple[float, float, int, tuple[Predicate, ...], int]] = []
+    for position in range(len(policy) + 1):
+        for action in range(n_actions):
+            changes = (open_ & (own != action)).astype(np.float64)
+            value = adv[:, action] * open_
+            gain1, share1 = m @ value - surrogate.lam, (m @ changes) / n
+            for i in np.flatnonzero(gain1 > 0):
+                found.append((gain1[i], share1[i], position, (preds[i],), action))
+            if pairs:
+                gain2 = (m * value) @ m.T - 2 * surrogate.lam
+                share2 = ((m * changes) @ m.T) / n
+                keep = upper & (gain2 > 0)
+                best = np.argsort(-np.where(keep, gain2, -np.inf), axis=None)[: 4 * k]
+                for flat in best:
+                    i, j = divmod(int(flat), len(preds))
+                    if keep[i, j]:
+                        found.append((gain2[i, j], share2[i, j], position,
+                                      (preds[i], preds[j]), action))
+        if position < len(policy):
+            open_ = open_ & ~_fires(policy[position], surrogate)
+    found.sort(key=lambda item: -item[0])
+    out, seen = [], {surrogate.own.tobytes()}
+    for radius in trust:
+        taken = 0
+        for _, share, position, condition, action in found:
+            if share > radius:
+                continue
+            rules = list(policy)
+            rules.insert(position, Rule(condition, action))
+            candidate = Policy(rules, policy.fallback)
+            key = surrogate.actions(candidate).tobytes()
+            if key in seen:
+                continue
+            seen.add(key)
+            out.append(candidate)
+            taken += 1
+            if taken == k:
+                break
+    return out
+
+
+def _predicate_masks(space, obs: np.ndarray) -> tuple[list[Predicate], np.ndarray]:
+    """Every predicate ``space`` can build that splits the recorded states, and its
+    mask over them."""
+    preds, masks = [], []
+    for dim, values in enumerate(space.thresholds):
+        for threshold in values:
+            for op in OPS:
+                pred = Predicate(dim, op, float(threshold))
+                mask = _holds(pred, obs)
+                if mask.any() and not mask.all():
+                    preds.append(pred)
+                    masks.append(mask)
+    return preds, np.array(masks).reshape(len(masks), len(obs))
+
+
+def _holds(pred: Predicate, obs: np.ndarray) -> np.ndarray:
+    column = obs[:, pred.dim]
+    return column > pred.threshold if pred.op == ">" else column < pred.threshold
+
+
+def _fires(rule: Rule, surrogate: Surrogate) -> np.ndarray:
+    fires = np.ones(len(surrogate.obs), dtype=bool)
+    for pred in rule.predicates:
+        fires &= surrogate._mask(pred)
+    return fires
+
+
 def split(data: BranchValues, part: int, parts: int = 2) -> BranchValues:
     """The points of every ``parts``-th episode of ``data``, from episode ``part`` on.
 
@@ -185,6 +295,7 @@ def split(data: BranchValues, part: int, parts: int = 2) -> BranchValues:
         weight=data.weights()[keep],
         exact=data.exact,
         hold=data.hold,
+        follow=None if data.follow is None else np.asarray(data.follow)[keep],
     )
 
 
@@ -234,6 +345,8 @@ def iterate(
     for radius in trust:
         for p in surrogate_search(policy, Surrogate(fit, policy, lam, radius), toolbox):
             found.setdefault(held_out.actions(p).tobytes(), p)
+    for p in insertions(policy, Surrogate(fit, policy, lam), toolbox.space, trust=trust):
+        found.setdefault(held_out.actions(p).tobytes(), p)
     ranked = sorted(found.values(), key=held_out.fitness, reverse=True)
     pool = [p for p in ranked if held_out.fitness(p) > 0][:proposals]
     record = dict(move="iterate", predicted=held_out.fitness(pool[0]) if pool else 0.0,

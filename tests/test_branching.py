@@ -13,6 +13,7 @@ from basil_gp import evaluate, get_task, make_toolbox, parse
 from basil_gp.algorithms import basil
 from basil_gp.engine import branch_values
 from basil_gp.engine.branching import NotDeterministicWarning
+from basil_gp.surrogate import Surrogate
 
 
 class NoisyWalk(gym.Env):
@@ -83,6 +84,39 @@ def test_branch_values_by_replay_are_brute_forces_returns(hold):
             expected = brute_force(POLICY, noisy_walk, int(data.episode[n]), int(data.step[n]),
                                    action, hold)
             assert data.returns[n, action] == pytest.approx(expected, rel=0, abs=1e-9)
+
+
+def truncated_return(policy, make_env, seed: int, stop: int) -> float:
+    """The return of ``policy``'s own episode over its first ``stop`` steps."""
+    env = make_env()
+    obs, _ = env.reset(seed=seed)
+    total, t, done = 0.0, 0, False
+    while not done and t < stop:
+        obs, reward, terminated, truncated, _ = env.step(policy.act(obs))
+        total += float(reward)
+        done = terminated or truncated
+        t += 1
+    return total
+
+
+@pytest.mark.parametrize("hold, horizon", [(1, None), (4, None), (4, 6)])
+def test_follow_is_the_return_of_following_the_policy_to_where_branches_stop(hold, horizon):
+    data = branch_values(POLICY, get_task(noisy_walk), [0, 1], hold=hold, horizon=horizon)
+    own = np.array([POLICY.act(o) for o in data.obs])
+    if hold == 1:  # a one-step branch on its own action is following the policy
+        assert np.array_equal(data.follow, data.returns[np.arange(len(own)), own])
+    for n in range(0, len(data.obs), 5):
+        stop = 40 if horizon is None else int(data.step[n]) + hold + horizon
+        expected = truncated_return(POLICY, noisy_walk, int(data.episode[n]), stop)
+        assert data.follow[n] == pytest.approx(expected, rel=0, abs=1e-9)
+
+
+def test_with_held_actions_the_baseline_is_the_policy_followed():
+    data = branch_values(POLICY, noisy_walk, [0, 1], hold=4, horizon=6)
+    s = Surrogate(data, POLICY, lam=0.0)
+    assert s.gain(POLICY) == 0.0
+    own = np.array([POLICY.act(o) for o in data.obs])
+    assert np.array_equal(s.q[np.arange(len(own)), own], data.follow)
 
 
 def test_long_episodes_are_sampled_and_weighted():

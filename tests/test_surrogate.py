@@ -13,7 +13,7 @@ from basil_gp import get_task, make_toolbox, parse
 from basil_gp.algorithms import basil
 from basil_gp.engine import branch_values
 from basil_gp.policy import Policy, Predicate, Rule
-from basil_gp.surrogate import Surrogate, iterate, split, surrogate_search
+from basil_gp.surrogate import Surrogate, insertions, iterate, split, surrogate_search
 from basil_gp.toolbox import derived_defaults, task_defaults
 
 WEAK = parse("if s[2] > 0.0 then 1 else 0")  # CartPole: about 40 steps
@@ -70,6 +70,44 @@ def test_surrogate_search_proposes_distinct_better_policies_in_the_search_space(
     signatures = {s.actions(p).tobytes() for p in found}
     assert len(signatures) == len(found) and s.actions(WEAK).tobytes() not in signatures
     assert all(tb.space.admits(p) for p in found)
+
+
+def all_insertions(policy, space):
+    """Every policy made by inserting one rule of one predicate into ``policy``."""
+    for position in range(len(policy) + 1):
+        for dim, values in enumerate(space.thresholds):
+            for threshold in values:
+                for op in "<>":
+                    for action in range(space.n_actions):
+                        rules = list(policy)
+                        rules.insert(position, Rule((Predicate(dim, op, threshold),), action))
+                        yield Policy(rules, policy.fallback)
+
+
+def test_insertions_find_the_best_one_rule_insertion_that_brute_force_finds(data):
+    tb = make_toolbox("CartPole-v1", seed=0, max_predicates=1)
+    s = Surrogate(data, WEAK, lam=1.0)
+    best = max(s.fitness(p) for p in all_insertions(WEAK, tb.space))
+    found = insertions(WEAK, s, tb.space, k=5)
+    assert found and s.fitness(found[0]) == pytest.approx(best, rel=1e-12)
+    fitness = [s.fitness(p) for p in found]
+    assert fitness == sorted(fitness, reverse=True) and min(fitness) > 0
+    assert all(len(p) == len(WEAK) + 1 and tb.space.admits(p) for p in found)
+    assert len({s.actions(p).tobytes() for p in found}) == len(found)
+
+
+def test_insertions_of_two_predicates_keep_within_each_trust_radius(data):
+    tb = make_toolbox("CartPole-v1", seed=0, max_predicates=2)
+    s = Surrogate(data, WEAK, lam=1.0)
+    for radius in (0.05, 0.2):
+        found = insertions(WEAK, s, tb.space, trust=(radius,), k=6)
+        assert found and all(s.changed(p) <= radius and s.fitness(p) > 0 for p in found)
+    assert any(len(p[0].predicates) == 2 for p in insertions(WEAK, s, tb.space, k=20))
+
+
+def test_a_full_rule_list_gets_no_insertions(data):
+    tb = make_toolbox("CartPole-v1", seed=0, max_rules=1)
+    assert insertions(WEAK, Surrogate(data, WEAK, lam=1.0), tb.space) == []
 
 
 def test_the_halves_of_a_split_keep_every_point(data):

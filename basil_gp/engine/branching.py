@@ -66,9 +66,11 @@ def branch_generic(
         chunk: episodes per job.
 
     Returns:
-        ``(obs [N, D], returns [N, A], episode [N], step [N], weight [N], exact)``:
-        ``returns[n, a]`` is the episode's whole return had it taken ``a`` at point
-        ``n``; ``weight[n]`` how many of the episode's steps point ``n`` stands for.
+        ``(obs [N, D], returns [N, A], episode [N], step [N], weight [N], exact,
+        follow [N])``: ``returns[n, a]`` is the episode's return had it taken ``a`` at
+        point ``n``; ``weight[n]`` how many of the episode's steps point ``n`` stands
+        for; ``follow[n]`` the return had the policy just followed its rules there
+        (counted to where the branches stop).
     """
     spec = get_task(task)
     seeds = [int(s) for s in seeds]
@@ -82,7 +84,7 @@ def branch_generic(
     if not parts:
         empty = np.zeros(0)
         return (np.zeros((0, d)), np.zeros((0, spec.n_actions)), empty.astype(np.int64),
-                empty.astype(np.int64), empty, True)
+                empty.astype(np.int64), empty, True, empty)
     offsets = np.cumsum([0] + [len(job[2]) for job in jobs])
     obs = np.concatenate([p[0] for p in parts])
     returns = np.concatenate([p[1] for p in parts])
@@ -90,6 +92,7 @@ def branch_generic(
     step = np.concatenate([p[3] for p in parts])
     weight = np.concatenate([p[4] for p in parts])
     exact = all(p[5] for p in parts)
+    follow = np.concatenate([p[6] for p in parts])
     if not exact:
         warnings.warn(
             f"{spec.id} is not deterministic once reset: replaying an episode's actions "
@@ -98,7 +101,7 @@ def branch_generic(
             NotDeterministicWarning,
             stacklevel=2,
         )
-    return obs, returns, episode, step, weight, exact
+    return obs, returns, episode, step, weight, exact, follow
 
 
 def branch_job(job: tuple):
@@ -106,7 +109,7 @@ def branch_job(job: tuple):
     policy, spec, seeds, max_steps, stride, max_points, hold, horizon, n_envs = job
     n_act = spec.n_actions
     records = [record_episode(policy, spec, seed, max_steps) for seed in seeds]
-    obs_rows, episode, step, weight, own_rows = [], [], [], [], []
+    obs_rows, episode, step, weight, own_rows, follow = [], [], [], [], [], []
     item_seeds, prefixes, checks, stops, cells = [], [], [], [], []
     for e, (obs, actions, rewards) in enumerate(records):
         points = branch_points(len(actions), stride, max_points)
@@ -119,10 +122,13 @@ def branch_job(job: tuple):
         every = -(-len(actions) // stride)  # the points without sampling
         w = stride if len(points) == every else len(actions) / len(points)
         weight.extend([w] * len(points))
-        total = 0.0
+        sums = [0.0]
         for r in rewards:  # in step order, as every rollout sums
-            total += r
-        own_rows.extend((total, int(actions[t])) for t in points)
+            sums.append(sums[-1] + r)
+        own_rows.extend((sums[-1], int(actions[t])) for t in points)
+        end = len(rewards)
+        follow.extend(sums[end if horizon is None else min(end, t + hold + horizon)]
+                      for t in points)
         for k, t in enumerate(points):
             for a in range(n_act):
                 if hold == 1 and horizon is None and a == actions[t]:
@@ -152,7 +158,7 @@ def branch_job(job: tuple):
     d = spec.obs_dim
     obs_arr = np.array(obs_rows).reshape(n, d)
     return (obs_arr, q, np.array(episode, np.int64), np.array(step, np.int64),
-            np.array(weight, np.float64), exact)
+            np.array(weight, np.float64), exact, np.array(follow, np.float64))
 
 
 def record_episode(policy: Policy, spec: TaskSpec, seed: int, max_steps: int):

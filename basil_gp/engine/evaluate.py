@@ -173,6 +173,11 @@ class BranchValues:
         exact: whether every value is exact (the env replayed deterministically); else
             they are one-sample estimates.
         hold: the steps each branch held its action before following the policy.
+        follow: ``[N]`` the return had the policy simply followed its rules at each
+            point, counted to where the branches stop (``None``: ``returns`` at the
+            policy's own action, which is the same where ``hold`` is 1). With a longer
+            hold it differs: holding the policy's own action is not what the policy
+            does where it pulses an action.
     """
 
     obs: np.ndarray
@@ -184,6 +189,7 @@ class BranchValues:
     weight: np.ndarray | None = None
     exact: bool = True
     hold: int = 1
+    follow: np.ndarray | None = None
 
     def weights(self) -> np.ndarray:
         """``[N]`` the steps each point stands for (``weight``, else ``stride``)."""
@@ -267,11 +273,12 @@ def branch_values(
         return BranchValues(obs, returns, episode, step, len(seeds), stride)
     from .branching import branch_generic
 
-    obs, returns, episode, step, weight, exact = branch_generic(
+    obs, returns, episode, step, weight, exact, follow = branch_generic(
         policy, spec, seeds, max_steps=_time_limit(spec), stride=stride,
         max_points=max_points, hold=hold, horizon=horizon, map=map,
     )
-    return BranchValues(obs, returns, episode, step, len(seeds), stride, weight, exact, hold)
+    return BranchValues(obs, returns, episode, step, len(seeds), stride, weight, exact, hold,
+                        follow)
 
 
 def warm_up(task: str | TaskSpec) -> None:
