@@ -5,8 +5,11 @@ From one policy, branch values are recorded on 16 episodes (24 points each, acti
 is then scored three ways: the surrogate gain on its own half ("fit"), on the other
 half ("held-out") and the real gain in mean return over 60 fresh episodes ("real").
 Settings compared: no trust radius, a 5 % radius (the most recorded decisions a
-proposal may change), and the 5 % radius with values that count 60 steps after the
-held action instead of the whole episode.
+proposal may change), the 5 % radius with values that count 60 steps after the held
+action instead of the whole episode, then with the policy's own action held as the
+baseline (as the surrogate once compared) against the policy followed (as it does now),
+and last the exhaustive one-rule insertions (:func:`basil_gp.surrogate.insertions`,
+radii 5, 10 and 20 %) in place of the genetic search.
 
     python bench/surrogate_study.py [--seed 0] [--workers 2]
 """
@@ -14,6 +17,7 @@ held action instead of the whole episode.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -27,24 +31,36 @@ import basil_gp as bg  # noqa: E402
 from basil_gp.engine import branch_values  # noqa: E402
 from basil_gp.evaluation import improve_seeds  # noqa: E402
 from basil_gp.parallel import ProcessPoolMap  # noqa: E402
-from basil_gp.surrogate import Surrogate, split, surrogate_search  # noqa: E402
+from basil_gp.surrogate import Surrogate, insertions, split, surrogate_search  # noqa: E402
 
 START = (
     "if y > 1.35 then noop elif angle > 0.4 then fire_right "
     "elif vy < -0.45 then fire_main else fire_left"
 )
-SETTINGS = (("no trust radius", None, None), ("5 % radius", 0.05, None),
-            ("5 % radius, 60-step values", 0.05, 60))
+# name, trust radius, horizon, baseline (policy "followed" or its own action "held"),
+# proposals ("search": the genetic search; "insert": one-rule insertions)
+SETTINGS = (
+    ("no trust radius", None, None, "held", "search"),
+    ("5 % radius", 0.05, None, "held", "search"),
+    ("5 % radius, 60-step values", 0.05, 60, "held", "search"),
+    ("5 % radius, 60-step values, policy followed", 0.05, 60, "followed", "search"),
+    ("insertions, 60-step values, policy followed", None, 60, "followed", "insert"),
+)
 
 
-def study(tb, pool, start, radius, horizon, seed):
+def study(tb, pool, start, radius, horizon, baseline, proposals, seed):
     spec, lam = tb.spec, tb.evaluator.lam
     branch, check = improve_seeds(seed, 0, 16, 60, key=9)
     data = branch_values(start, spec, branch, max_points=24, hold=15, horizon=horizon,
                          map=pool)
+    if baseline == "held":
+        data = dataclasses.replace(data, follow=None)
     fit = Surrogate(split(data, 0), start, lam, radius)
     held = Surrogate(split(data, 1), start, lam)
-    found = surrogate_search(start, fit, tb, population=300, generations=40, k=16)
+    if proposals == "insert":
+        found = insertions(start, fit, tb.space, trust=(0.05, 0.1, 0.2), k=6)[:16]
+    else:
+        found = surrogate_search(start, fit, tb, population=300, generations=40, k=16)
     returns, _ = tb.evaluator.returns([start, *found], check, map=pool)
     real = returns[1:].mean(axis=1) - returns[0].mean()
     return (
@@ -69,9 +85,9 @@ def main(argv=None) -> int:
         print("| setting | changed decisions | fit gain | held-out gain "
               "| real gain (min, median, max) |")
         print("|---|---|---|---|---|")
-        for name, radius, horizon in SETTINGS:
+        for name, *setting in SETTINGS:
             t = time.perf_counter()
-            fit, held, real, changed = study(tb, pool, start, radius, horizon, args.seed)
+            fit, held, real, changed = study(tb, pool, start, *setting, args.seed)
             print(
                 f"| {name} | {changed.min():.0%}–{changed.max():.0%} | {np.median(fit):+.1f} | "
                 f"{np.median(held):+.1f} | {real.min():+.1f}, {np.median(real):+.1f}, "
