@@ -364,7 +364,9 @@ def _improve_one(policy: Policy, generation: int, *, toolbox, rounds: int = 1):
     ``generation``'s own episodes (:func:`basil_gp.improve.improve`); the better policy,
     or ``None`` if no edit was kept."""
     better, log = improve(policy, toolbox, rounds, patience=rounds, key=generation)
-    return better if any(r["accepted"] for r in log) else None
+    if not any(r["accepted"] for r in log):
+        return None
+    return _described(better, generation, toolbox=toolbox)
 
 
 def _iterate_one(policy: Policy, generation: int, *, toolbox):
@@ -372,7 +374,19 @@ def _iterate_one(policy: Policy, generation: int, *, toolbox):
     (:func:`basil_gp.surrogate.iterate`, on generation ``generation``'s own episodes);
     the better policy, or ``None``."""
     better, record = iterate(policy, toolbox, key=ITERATE_KEY + generation)
-    return better if record["accepted"] else None
+    return _described(better, generation, toolbox=toolbox) if record["accepted"] else None
+
+
+def _described(policy: Policy, generation: int, *, toolbox) -> Policy:
+    """``policy`` with the mean visited state a behavioural descriptor places it by,
+    from generation ``generation``'s episodes (as the population's), where the
+    evaluator records behaviour and the policy has none (its fitness came from a race
+    of returns alone)."""
+    if toolbox.evaluator.behaviour and policy.behaviour is None:
+        seeds = search_seeds(toolbox.seed, generation, toolbox.config["episodes"])
+        _, states = toolbox.evaluator.returns([policy], seeds, map=toolbox.map, behaviour=True)
+        policy.behaviour = tuple(float(v) for v in states[0])
+    return policy
 
 
 def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = None) -> np.ndarray:

@@ -146,6 +146,17 @@ def test_the_algorithm_iterates_every_k_generations_and_breeds_from_the_result()
     assert any(str(e) == str(good) for e in archive)
 
 
+def test_an_iterated_policy_joins_a_behavioural_archive_where_it_behaves():
+    tb = make_toolbox("CartPole-v1", seed=0, descriptor="behaviour")
+    better = tb.iterate(parse("if s[2] > 0.0 then 1 else 0"), 1)
+    assert better is not None and better.behaviour is not None
+    twin = Policy(list(better), better.fallback)
+    tb.evaluate_population([twin], 1)  # the generation's episodes, as the population's
+    assert better.behaviour == pytest.approx(twin.behaviour, rel=1e-12)
+    archive = tb.archive()
+    assert archive.update([better]) == 1
+
+
 def test_a_task_without_a_kernel_gets_policy_iteration_by_default():
     lander = task_defaults("LunarLander-v3")
     assert (lander["iterate_every"], lander["branch_hold"], lander["branch_horizon"]) == (
