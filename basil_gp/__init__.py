@@ -5,7 +5,14 @@ __version__ = "0.1.0"
 from . import algorithms, export, improve, plots
 from .archive import AddStatus, ArchiveStats, MapElites
 from .engine import Evaluation, evaluate
-from .errors import BasilError, ConfigError, PolicySyntaxError, PolicyTaskError, TaskError
+from .errors import (
+    BasilError,
+    ConfigError,
+    MissingExtraError,
+    PolicySyntaxError,
+    PolicyTaskError,
+    TaskError,
+)
 from .evaluation import test_seeds, validation_seeds
 from .explain import prune_unused, rule_usage, trace
 from .language import format_number, parse, unparse
@@ -39,6 +46,7 @@ __all__ = [
     "make_toolbox",
     "BasilError",
     "ConfigError",
+    "MissingExtraError",
     "Policy",
     "PolicyFitness",
     "PolicySyntaxError",

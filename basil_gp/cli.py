@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from . import __version__
+from ._text import plural
 from .cli_io import UsageError, read_policy_text
 from .errors import BasilError
 
@@ -366,7 +367,7 @@ def _settings_line(config) -> str:
     keys = ["max_rules", "lam", "episodes", *derived]
     shown = ", ".join(f"{k} {settings[k]}" for k in keys if settings.get(k) is not None)
     where = "on its native kernel" if not derived else "on Gymnasium's envs (derived defaults)"
-    workers = f"{config.workers} worker{'s' if config.workers != 1 else ''}"
+    workers = plural(config.workers, "worker")
     return (f"basil evolve: {spec.id} {where}: population {config.population}, up to "
             f"{config.generations} generations, {workers}; {shown}")
 

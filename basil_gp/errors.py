@@ -121,3 +121,16 @@ class ConfigError(BasilError, ValueError):
         ...
         basil_gp.errors.ConfigError: unknown setting(s) max_rule; allowed: ...
     """
+
+
+class MissingExtraError(BasilError, ImportError):
+    """An optional dependency that is not installed; the message says what to install.
+
+    Raised by rendering (the ``render`` extra) and by Dask (the ``dask`` extra); being an
+    ``ImportError`` too, ``except ImportError`` catches it.
+
+    Example:
+        >>> err = MissingExtraError('running on Dask needs: pip install "basil-gp[dask]"')
+        >>> isinstance(err, ImportError), isinstance(err, BasilError)
+        (True, True)
+    """

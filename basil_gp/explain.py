@@ -16,12 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._checks import check_int
+from .evaluation import TEST_SEED
 from .language import format_number
 from .policy import Policy, Rule
 from .tasks import TaskSpec, check_policy_fits, get_task
-
-TEST_SEED = 1_000_000  # the reported held-out test episodes start here
-
 
 # -- one episode -----------------------------------------------------------------------
 
@@ -380,8 +379,7 @@ def rule_usage(
 
     spec = get_task(task)
     check_policy_fits(policy, spec)
-    if episodes < 1:
-        raise ValueError(f"episodes must be at least 1, got {episodes}")
+    episodes = check_int(episodes, "episodes")
     details = evaluate([policy], spec, episodes=episodes, seed=seed, details=True)
     counts = np.asarray(details.rule_counts)[0]
     n = len(policy)

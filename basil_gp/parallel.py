@@ -27,7 +27,8 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from .errors import BasilError, ConfigError
+from ._checks import check_int
+from .errors import BasilError, ConfigError, MissingExtraError
 
 __all__ = [
     "DaskMap",
@@ -61,15 +62,6 @@ class WorkerError(BasilError, RuntimeError):
     """
 
 
-class MissingExtraError(BasilError, ImportError):
-    """An optional dependency that is not installed; the message says what to install.
-
-    Example:
-        >>> issubclass(MissingExtraError, ImportError)  # ``except ImportError`` catches it
-        True
-    """
-
-
 class ProcessPoolMap:
     """A local pool of worker processes, called like ``map(func, iterable)``.
 
@@ -92,8 +84,7 @@ class ProcessPoolMap:
     """
 
     def __init__(self, workers: int, *, context: str = "spawn"):
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+        workers = check_int(workers, "workers", error=ConfigError)
         if context not in ("spawn", "forkserver"):
             raise ConfigError(f"context must be 'spawn' or 'forkserver', got {context!r}")
         self.workers = workers
@@ -192,8 +183,7 @@ class DaskMap:
         self, client_or_address: Any, *, retries: int = 2, timeout: float = DASK_TIMEOUT
     ):
         distributed = _import_distributed()
-        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-            raise ConfigError(f"retries must be an integer >= 0, got {retries!r}")
+        retries = check_int(retries, "retries", minimum=0, error=ConfigError)
         if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not (
             0 < timeout < math.inf
         ):
@@ -423,10 +413,8 @@ def chunk_size_for(
         >>> chunk_size_for(3, 4)
         1
     """
-    if isinstance(population_size, bool) or not isinstance(population_size, int):
-        raise ConfigError(f"population_size must be an integer, got {population_size!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    population_size = check_int(population_size, "population_size", minimum=None, error=ConfigError)
+    workers = check_int(workers, "workers", error=ConfigError)
     if workers == 1 or population_size <= 0:
         return 0
     return max(1, math.ceil(population_size / (workers * chunks_per_worker)))

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BasilError, TaskError
+from .errors import MissingExtraError, TaskError
 from .explain import Trace, run_episode
 from .language import format_number, unparse
 from .policy import Policy
@@ -25,15 +25,6 @@ _TEXT = (34, 34, 34)
 _MUTED = (110, 110, 110)
 _HIGHLIGHT = (255, 221, 87)
 _MARK = (200, 40, 40)
-
-
-class MissingExtraError(BasilError, ImportError):
-    """An optional dependency is not installed; the message says what to install.
-
-    Example:
-        >>> issubclass(MissingExtraError, ImportError), INSTALL_HINT
-        (True, 'pip install "basil-gp[render]"')
-    """
 
 
 def _require_render_deps():

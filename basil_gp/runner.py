@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import algorithms, checkpoint
+from ._text import plural
 from .archive import MapElites
 from .checkpoint import CHECKPOINT, OLD_CHECKPOINT
 from .config import RunConfig
@@ -613,7 +614,7 @@ def summary_lines(result: RunResult) -> list[str]:
     best = result.best
     solved = spec.reward_threshold is not None and result.test_mean >= spec.reward_threshold
     return [
-        f"best policy ({_plural(best.n_rules, 'rule')}, {_plural(best.complexity, 'predicate')}):",
+        f"best policy ({plural(best.n_rules, 'rule')}, {plural(best.complexity, 'predicate')}):",
         "",
         *("    " + line for line in unparse(best, spec, names=True).splitlines()),
         "",
@@ -640,11 +641,7 @@ def _edits_line(edits: list[dict]) -> str:
     kept = [e["move"] for e in edits if e["accepted"] and not e.get("undone")]
     moves = f" ({', '.join(kept)})" if kept else ""
     undone = "; undone by the validation check" if any(e.get("undone") for e in edits) else ""
-    return f"{len(kept)} kept in {_plural(len(edits), 'round')}{moves}{undone}"
-
-
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+    return f"{len(kept)} kept in {plural(len(edits), 'round')}{moves}{undone}"
 
 
 def report_markdown(result: RunResult) -> str:

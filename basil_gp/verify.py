@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from ._text import plural
 from .errors import PolicySyntaxError, PolicyTaskError
 from .language import format_number, parse, unparse
 from .policy import Policy, Predicate, Rule
@@ -121,8 +122,8 @@ class VerifyReport:
         lines += [str(lint) for lint in self.lints]
         verdict = "valid" if self.valid else "invalid"
         lines.append(
-            f"{verdict}: {_count(len(self.errors), 'error')}, "
-            f"{_count(len(self.lints), 'warning')}"
+            f"{verdict}: {plural(len(self.errors), 'error')}, "
+            f"{plural(len(self.lints), 'warning')}"
         )
         return "\n".join(lines)
 
@@ -429,7 +430,3 @@ def _trailing_fallback_lints(policy: Policy, dead: set[int]) -> list[Lint]:
 
 def _text(pred: Predicate) -> str:
     return f"s[{pred.dim}] {pred.op} {format_number(pred.threshold)}"
-
-
-def _count(n: int, word: str) -> str:
-    return f"{n} {word}" if n == 1 else f"{n} {word}s"

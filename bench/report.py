@@ -20,6 +20,8 @@ from pathlib import Path
 
 import machine
 
+from basil_gp._text import plural
+
 BENCH = Path(__file__).resolve().parent
 RESULTS_DIR = BENCH / "results"
 RESULTS_MD = BENCH / "RESULTS.md"
@@ -190,10 +192,6 @@ def median_run(runs: list[dict]) -> dict:
 
 def seconds(x: float) -> str:
     return f"{x:.2f} s" if x < 10 else f"{x:.1f} s" if x < 100 else f"{x:.0f} s"
-
-
-def plural(n: int, word: str) -> str:
-    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
 
 # -- the paper's table ----------------------------------------------------------------------

@@ -201,6 +201,24 @@ def test_missing_dask_names_the_extra(monkeypatch):
         DaskMap("tcp://127.0.0.1:8786")
 
 
+def test_one_missing_extra_error_for_every_extra():
+    """Catching the class of one extra catches the others: there is only one."""
+    from basil_gp import render
+
+    assert render.MissingExtraError is MissingExtraError is bg.MissingExtraError
+    assert issubclass(MissingExtraError, ImportError)
+    assert issubclass(MissingExtraError, bg.BasilError)
+
+
+@pytest.mark.parametrize("bad", [0, -1, True, 1.5, "2", None])
+def test_worker_counts_are_whole_numbers_of_at_least_one(bad):
+    with pytest.raises(bg.ConfigError, match=r"workers must be an integer >= 1, got "):
+        ProcessPoolMap(bad)
+    with pytest.raises(bg.ConfigError, match=r"workers must be an integer >= 1, got "):
+        chunk_size_for(200, bad)
+    assert chunk_size_for(200, np.int64(2)) == chunk_size_for(200, 2) == 50
+
+
 # --- helpers for the command line ----------------------------------------------------
 
 
