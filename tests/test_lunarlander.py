@@ -23,6 +23,9 @@ needs_box2d = pytest.mark.skipif(
 
 TASK = "LunarLander-v3"
 SEED_FILE = Path(__file__).resolve().parents[1] / "bench" / "lunarlander_seed.basil"
+needs_seed_file = pytest.mark.skipif(
+    not SEED_FILE.is_file(), reason=f"the hand-written seed policy is not here ({SEED_FILE})"
+)
 
 
 @needs_box2d
@@ -49,6 +52,7 @@ def test_names_parse_and_print():
 
 
 @needs_box2d
+@needs_seed_file
 def test_threshold_sets_suit_the_ranges():
     sets = bg.tasks.threshold_sets(TASK)
     assert len(sets) == 8
@@ -61,6 +65,7 @@ def test_threshold_sets_suit_the_ranges():
 
 
 @needs_box2d
+@needs_seed_file
 def test_generic_path_matches_a_gymnasium_step_loop():
     import gymnasium as gym
 
@@ -84,6 +89,7 @@ def test_generic_path_matches_a_gymnasium_step_loop():
 
 
 @needs_box2d
+@needs_seed_file
 def test_two_generations_evolve_and_keep_the_archive():
     tb = bg.make_toolbox(TASK, seed=1, episodes=2, validation_episodes=2, descriptor="behaviour")
     assert tb.config["max_rules"] == 12 and tb.config["max_predicates"] == 3
@@ -96,6 +102,7 @@ def test_two_generations_evolve_and_keep_the_archive():
 
 
 @needs_box2d
+@needs_seed_file
 def test_cli_evolve_with_workers(tmp_path):
     out = tmp_path / "run"
     code = main(["evolve", TASK, "--workers", "2", "--population", "6", "--generations", "2",

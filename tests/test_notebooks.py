@@ -21,6 +21,8 @@ nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+if not NOTEBOOKS.is_dir():  # tests run from a copy without the notebooks
+    pytest.skip(f"the notebooks are not here ({NOTEBOOKS})", allow_module_level=True)
 # A budget per notebook that keeps the whole module to a few seconds of search.
 BUDGETS = {
     "01_quickstart.ipynb": 10,
