@@ -148,6 +148,7 @@ def basil(
 
         # Early stop on validation episodes, never on the search episodes.
         best = archive.best
+        assert best is not None  # the archive holds the population
         val = _validation_mean(toolbox, best, validated)
         score = val - toolbox.evaluator.lam * best.complexity
         if score > best_score:

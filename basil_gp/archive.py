@@ -294,7 +294,7 @@ class MapElites:
             )
         )
 
-    __hash__ = None
+    __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
         return f"MapElites(bins={self.bins}, labels={self.labels}, elites={len(self)})"

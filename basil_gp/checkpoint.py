@@ -24,6 +24,7 @@ from typing import Any
 
 from deap import tools
 
+from .archive import MapElites
 from .errors import BasilError
 from .language import parse, unparse
 from .policy import Policy
@@ -148,7 +149,7 @@ def archive_to_data(archive) -> dict:
     }
 
 
-def archive_from_data(data: Any, empty):
+def archive_from_data(data: Any, empty: MapElites) -> MapElites:
     """Fill ``empty`` (a new archive of the run's toolbox) with the elites of ``data``."""
     if not isinstance(data, dict) or not isinstance(data.get("elites"), list):
         raise CheckpointError("the archive needs a list of elites")
@@ -172,7 +173,7 @@ def logbook_to_data(logbook) -> dict:
     return {"header": list(logbook.header or ()), "records": [_plain(dict(r)) for r in logbook]}
 
 
-def logbook_from_data(data: Any):
+def logbook_from_data(data: Any) -> tools.Logbook:
     """A DEAP logbook with the records of ``data``."""
     if not isinstance(data, dict) or not isinstance(data.get("records"), list):
         raise CheckpointError("the logbook needs its records")
@@ -274,7 +275,7 @@ def decode(text: str) -> dict:
     return state
 
 
-def restore(state: dict, toolbox) -> tuple[list[Policy], object, object]:
+def restore(state: dict, toolbox) -> tuple[list[Policy], MapElites, tools.Logbook]:
     """The population, archive and logbook of ``state``; sets the toolbox's RNG state."""
     try:
         population = [policy_from_data(p) for p in state["population"]]

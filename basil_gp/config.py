@@ -103,7 +103,7 @@ class RunConfig:
 
     def n_elites(self) -> int:
         """K: the configured elites, else the paper's top 25 % of the population."""
-        return self.elites if self.elites is not None else max(1, self.population // 4)
+        return self.elites if self.elites is not None else max(1, self.population // 4)  # type: ignore[operator]
 
     def toolbox_settings(self) -> dict:
         """The keywords for :func:`basil_gp.make_toolbox`."""

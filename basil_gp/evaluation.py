@@ -98,7 +98,7 @@ def test_seeds(episodes: int = 1000) -> np.ndarray:
     return TEST_SEED + np.arange(episodes)
 
 
-test_seeds.__test__ = False  # not a pytest test
+test_seeds.__test__ = False  # type: ignore[attr-defined]  # not a pytest test
 
 
 def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
@@ -271,7 +271,7 @@ class Evaluator:
             new_behaviour = states[i] if self.behaviour else None
             if merge and policy.fitness.valid and policy.n_episodes > 0:
                 n_old = policy.n_episodes
-                total += policy.mean_return * n_old
+                total += policy.mean_return * n_old  # type: ignore[operator]
                 if new_behaviour is not None and policy.behaviour is not None:
                     new_behaviour = np.asarray(policy.behaviour) * n_old + new_behaviour * n_new
                     new_behaviour = new_behaviour / (n_old + n_new)

@@ -123,7 +123,7 @@ class _Scorer:
         # a predicate that holds on every recorded state, or on none, tells them apart
         # no better than no predicate (and a rule that never fires gains nothing)
         useful = masks.any(axis=1) & ~masks.all(axis=1)
-        self.universe = [p for p, keep in zip(universe, useful) if keep]
+        self.universe = [p for p, keep in zip(universe, useful) if keep]  # type: ignore[arg-type]
         masks = masks[useful]
         self.masks = masks.astype(np.float32)  # 1.0 where the predicate holds
         u_dim = np.array([p.dim for p in self.universe])

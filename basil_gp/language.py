@@ -8,12 +8,13 @@ import functools
 import math
 import re
 from pathlib import Path
+from typing import cast
 
 from lark import Lark, Token, Transformer, UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 from lark.exceptions import VisitError
 
 from .errors import PolicySyntaxError
-from .policy import Policy, Predicate, Rule
+from .policy import Op, Policy, Predicate, Rule
 from .tasks import TaskSpec, check_policy_fits, get_task
 
 _HERE = Path(__file__).resolve().parent
@@ -236,7 +237,7 @@ class _FastReader:
         value = float(number)
         if not math.isfinite(value):
             raise _NotFast
-        return Predicate(dim, op, value)
+        return Predicate(dim, cast(Op, op), value)
 
     def index(self) -> int:
         return self._digits(self.take())
@@ -300,7 +301,7 @@ class _ToPolicy(Transformer):
                 f"the number {number} is not finite",
                 "thresholds must be finite numbers such as 0.5 or -1e-3",
             )
-        return Predicate(dim, str(op), value)
+        return Predicate(dim, cast(Op, str(op)), value)
 
     def indexed(self, children):
         return self._index(children[0], "state variable")
@@ -332,7 +333,7 @@ class _ToPolicy(Transformer):
             known = spec.obs_names if kind == "variable" else spec.action_names
         if known and str(token) in known:
             return known.index(str(token))
-        if known:
+        if known and spec is not None:
             close = difflib.get_close_matches(str(token), known, n=3, cutoff=0.6)
             hint = f"did you mean {_quote_list(close)}? " if close else ""
             hint += f"{spec.id} names its {kind}s: {', '.join(known)}"
@@ -365,7 +366,10 @@ def _hint_empty() -> str:
     return "write at least one rule and a fallback, e.g. 'if s[0] > 0 then 1 else 0'"
 
 
-def _error(text: str, line: int, column: int, reason: str, hint: str = "") -> PolicySyntaxError:
+def _error(
+    text: str, line: int | None, column: int | None, reason: str, hint: str = ""
+) -> PolicySyntaxError:
+    line, column = line or 0, column or 0  # Lark's positions are optional in its types
     lines = text.split("\n")
     source_line = lines[line - 1] if 0 < line <= len(lines) else ""
     return PolicySyntaxError(
@@ -378,6 +382,7 @@ def _explain(text: str, exc: UnexpectedInput, spec: TaskSpec | None) -> PolicySy
     line, column = exc.line, exc.column
     if isinstance(exc, UnexpectedCharacters):
         pos = exc.pos_in_stream
+        assert pos is not None  # always set on UnexpectedCharacters
         two = text[pos - 1 : pos + 1] if pos > 0 else ""
         if two in (">=", "<="):
             return _error(text, line, column - 1, f"unsupported operator '{two}'", _hint_ops())

@@ -124,7 +124,7 @@ class ProcessPoolMap:
         return {"workers": self.workers, "context": self.context}
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["workers"], context=state["context"])
+        self.__init__(state["workers"], context=state["context"])  # type: ignore[misc]
 
     def __repr__(self) -> str:
         state = "running" if self._executor is not None else "idle"
@@ -304,7 +304,9 @@ class DaskMap:
         }
 
     def __setstate__(self, state: dict) -> None:
-        self.__init__(state["address"], retries=state["retries"], timeout=state["timeout"])
+        self.__init__(  # type: ignore[misc]
+            state["address"], retries=state["retries"], timeout=state["timeout"]
+        )
 
     def __repr__(self) -> str:
         return f"DaskMap({self.client.scheduler.address!r}, retries={self.retries})"

@@ -16,7 +16,7 @@ from deap import base
 
 Op = Literal["<", ">"]
 _ATOMIC = (int, float, str, type(None))  # values a copy may share
-OPS: tuple[str, str] = ("<", ">")
+OPS: tuple[Op, Op] = ("<", ">")
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,6 +125,10 @@ class Policy(list):
     ``signature`` (a digest of what it did on its generation's episodes, or ``None``).
     Equality is structural: rules, order and fallback.
 
+    Set only where they apply, never by the constructor: an archive's elite has its
+    ``cell`` and ``descriptor``; a chosen policy its ``validation`` mean and a held-out
+    ``test`` (``{"mean": ..., "std": ...}``).
+
     Example:
         >>> p = Policy([Rule((Predicate(2, ">", -0.02),), 1)], fallback=0)
         >>> p.act([0.0, 0.0, 0.1, 0.0]), p.act([0.0, 0.0, -0.1, 0.0])
@@ -132,6 +136,12 @@ class Policy(list):
         >>> p.n_rules, p.complexity
         (1, 1)
     """
+
+    # Attributes set after construction (declared for type checkers; no default).
+    cell: tuple[int, ...]
+    descriptor: tuple[float, ...]
+    validation: float
+    test: dict[str, float]
 
     def __init__(self, rules: Iterable[Rule] = (), fallback: int = 0):
         super().__init__(rules)
@@ -141,7 +151,7 @@ class Policy(list):
         self.fitness = PolicyFitness()
         self.mean_return: float | None = None
         self.n_episodes = 0
-        self.behaviour = None
+        self.behaviour: tuple[float, ...] | None = None
         self.signature: str | None = None
 
     def __deepcopy__(self, memo) -> Policy:

@@ -167,7 +167,8 @@ def render_gif(
     panel = _Panel(modules, policy, spec, int(seed), int(height))
     frames = []
     env = spec.make_env(render_mode="rgb_array")
-    pending: list[tuple] = []  # the newest frame waits: the last one is labelled at the end
+    # the newest frame waits: the last one is labelled at the end
+    pending: list[tuple[np.ndarray, int, int | None, float]] = []
 
     def grab(k: int, env, rule: int | None, reward: float) -> None:
         if pending:

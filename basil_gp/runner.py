@@ -145,6 +145,7 @@ def evolve(
     spec = config.task()
     config = config.with_defaults(spec)
     config.check()
+    assert config.population is not None and config.generations is not None  # defaults set
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
     jobs = n_workers(map) * CHUNKS_PER_WORKER if map is not None else 1
     toolbox = make_toolbox(
@@ -216,7 +217,7 @@ def evolve(
             raise
     search_time = toolbox_elapsed + time.perf_counter() - started
     search_cpu = toolbox_cpu + time.process_time() - cpu_started
-    generations = logbook[-1]["gen"] if len(logbook) else 0
+    generations = logbook[-1]["gen"] if logbook else 0
     if not finished:  # a finished run's checkpoint stays as it is
         final = snapshot(generations, latest.get("population", population), archive, logbook,
                          True)
@@ -459,7 +460,7 @@ def resume_config(out: str | Path, flags: dict) -> tuple[RunConfig, list[str]]:
     return config, applied
 
 
-def _check_more_generations(config: RunConfig, state: dict, out: Path) -> None:
+def _check_more_generations(config: RunConfig, state: dict, out: str | Path) -> None:
     reached = state["generation"]
     if config.generations < reached:
         raise ConfigError(

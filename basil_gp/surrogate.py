@@ -148,7 +148,7 @@ def surrogate_search(
     ranked = score(pool)
     for _ in range(generations):
         parents = [p for _, p in ranked[:elites]]
-        children = []
+        children: list[Policy] = []
         while len(children) < population - len(parents):
             a, b = rng.choice(parents), rng.choice(parents)
             if rng.random() < 0.5:
@@ -219,7 +219,7 @@ def insertions(
                 keep = upper & (gain2 > 0)
                 best = np.argsort(-np.where(keep, gain2, -np.inf), axis=None)[: 4 * k]
                 for flat in best:
-                    i, j = divmod(int(flat), len(preds))
+                    i, j = divmod(int(flat), len(preds))  # type: ignore[assignment]
                     if keep[i, j]:
                         found.append((gain2[i, j], share2[i, j], position,
                                       (preds[i], preds[j]), action))

@@ -422,7 +422,7 @@ def _unknown_id_message(task_id: str, module: str, env_name: str) -> str:
             f"that registers it, as in 'my_envs:{env_name or 'MyEnv-v0'}'.)"
         )
     own = {i for i, s in gym.registry.items() if _entry_module(s.entry_point) == module}
-    own = sorted(own | _REGISTERED_BY.get(module, set()))
+    own = sorted(own | _REGISTERED_BY.get(module, set()))  # type: ignore[assignment]
     if not own:
         return (
             f"unknown task id {task_id!r}: module {module!r} was imported, but "
@@ -434,7 +434,7 @@ def _unknown_id_message(task_id: str, module: str, env_name: str) -> str:
     if close:
         hint = f"; did you mean {', '.join(repr(f'{module}:{c}') for c in close)}?"
     else:
-        hint = f"; it registers {', '.join(repr(f'{module}:{c}') for c in own[:10])}"
+        hint = f"; it registers {', '.join(repr(f'{module}:{c}') for c in own[:10])}"  # type: ignore[index]
     return f"unknown task id {task_id!r}: module {module!r} does not register {env_name!r}{hint}"
 
 

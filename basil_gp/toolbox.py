@@ -336,7 +336,7 @@ def _span(values: Sequence[float]) -> tuple[float, float]:
 def _qd_offset(spec: TaskSpec) -> float:
     """The lowest return of the task where known (so QD scores are positive)."""
     if spec.id in ("MountainCar-v0", "Acrobot-v1"):
-        return -float(spec.max_episode_steps)
+        return -float(spec.max_episode_steps)  # type: ignore[arg-type]
     return 0.0
 
 

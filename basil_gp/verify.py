@@ -269,7 +269,7 @@ def _parse_for_report(text: str, spec: TaskSpec | None, report: VerifyReport) ->
         try:  # without names, the policy parses anyway: list every problem, not the first
             return parse(text)
         except PolicySyntaxError:
-            report.checks.append((f"task {spec.id}", False))
+            report.checks.append((f"task {spec.id}", False))  # type: ignore[union-attr]
             report.errors.append(str(exc))
             return None
     report.checks.append(("syntax", True))

@@ -109,7 +109,7 @@ def branch_job(job: tuple):
     policy, spec, seeds, max_steps, stride, max_points, hold, horizon, n_envs = job
     n_act = spec.n_actions
     records = [record_episode(policy, spec, seed, max_steps) for seed in seeds]
-    obs_rows, episode, step, weight, own_rows, follow = [], [], [], [], [], []
+    obs_rows, episode, step, weight, own_rows, follow = [], [], [], [], [], []  # type: ignore[var-annotated]
     item_seeds, prefixes, checks, stops, cells = [], [], [], [], []
     for e, (obs, actions, rewards) in enumerate(records):
         points = branch_points(len(actions), stride, max_points)
@@ -146,7 +146,7 @@ def branch_job(job: tuple):
     exact = True
     if prefixes:
         compiled = compile_policies([policy])
-        run, reached = rollout_generic(
+        run, reached = rollout_generic(  # type: ignore[misc]
             compiled, spec, item_seeds, max_steps, n_envs=n_envs, prefixes=prefixes,
             check_steps=np.array(checks, dtype=np.int64),
             stop_steps=np.array(stops, dtype=np.int64),

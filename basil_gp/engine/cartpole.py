@@ -53,7 +53,7 @@ class CartPoleKernel:
         self._flags = np.empty((2, capacity), dtype=bool)
         m = exact_math()
         self._sin, self._cos = m.sin, m.cos
-        self._bound = None  # the arrays the cached views below were made for
+        self._bound: tuple[np.ndarray, ...] | None = None  # the arrays the views were made for
 
     def _bind(self, s: np.ndarray, obs: np.ndarray, term: np.ndarray) -> None:
         n = s.shape[1]

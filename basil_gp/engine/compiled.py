@@ -230,9 +230,10 @@ def compile_policies(policies: Sequence[Policy] | Policy) -> CompiledPolicies:
     slot_threshold[index2] = thr
     slot_rule = np.full((n, k_max), -1, dtype=np.intp)
     slot_rule[index2] = rul
+    arrays: tuple[np.ndarray, ...]
     arrays = (dims, greater, thresholds, pmask, rmask, actions, fallback, rmask.sum(axis=1))
     arrays += (slot_dim, slot_greater, slot_threshold, slot_rule, np.array(n_slots, np.intp))
-    return CompiledPolicies(*(_frozen(a) for a in arrays))
+    return CompiledPolicies(*(_frozen(a) for a in arrays))  # type: ignore[arg-type]
 
 
 def extend_observations(obs_t: np.ndarray) -> np.ndarray:
@@ -325,17 +326,19 @@ class PolicyBatch:
         self.index = layout.row[:k].take(pidx, axis=1)  # flat index into the [2D, n] obs
         self.index *= n
         self.index += np.arange(n)
-        self._kill = []  # per word: [k + 1, n], the last row the rules a policy lacks
+        # per word: [k + 1, n], the last row the rules a policy lacks
+        self._kill: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         for w in range(self.n_words):
             kill = np.empty((k + 1, n), dtype=layout.bit_dtype)
             kill[k] = layout.dead0[w].take(pidx)
             self._kill.append((layout.bits[w][:k].take(pidx, axis=1), kill, kill[:k]))
-        self._values = np.empty((k, n), dtype=self._dtype)
+        self._values: np.ndarray = np.empty((k, n), dtype=self._dtype)
         self._false = np.empty((k, n), dtype=bool)
         self._false_bytes = self._false.view(np.uint8)  # same-dtype product with the bits
         self._dead = np.empty(n, dtype=layout.bit_dtype)
         self._rules = np.empty(n, dtype=np.intp)
-        self._obs = self._obs_flat = None
+        self._obs: np.ndarray | None = None
+        self._obs_flat: np.ndarray = np.empty(0)
 
     def assign(self, slots: np.ndarray, policy_index: np.ndarray, *, reserve: int = 0) -> None:
         """Give environments ``slots`` new policies (their columns only are rewritten).
@@ -403,5 +406,5 @@ class PolicyBatch:
     def _first_alive(self, w: int) -> np.ndarray:
         bits, kill, kill_slots = self._kill[w]
         np.multiply(bits, self._false_bytes, kill_slots)
-        np.bitwise_or.reduce(kill, 0, None, self._dead)
+        np.bitwise_or.reduce(kill, 0, None, self._dead)  # type: ignore[call-overload]
         return _FIRST_ZERO.take(self._dead, 0, self._rules, "wrap")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 
@@ -49,6 +50,51 @@ class Evaluation:
     state_min: np.ndarray
     state_max: np.ndarray
     rule_counts: np.ndarray
+
+
+@overload
+def evaluate(
+    policies: Sequence[Policy] | Policy,
+    task: str | TaskSpec,
+    episodes: int | None = None,
+    seed: int = 0,
+    *,
+    seeds: Sequence[int] | None = None,
+    max_batch: int | None = None,
+    details: Literal[False] = ...,
+    backend: str = "auto",
+    max_steps: int | None = None,
+) -> np.ndarray: ...
+
+
+@overload
+def evaluate(
+    policies: Sequence[Policy] | Policy,
+    task: str | TaskSpec,
+    episodes: int | None = None,
+    seed: int = 0,
+    *,
+    seeds: Sequence[int] | None = None,
+    max_batch: int | None = None,
+    details: Literal[True],
+    backend: str = "auto",
+    max_steps: int | None = None,
+) -> Evaluation: ...
+
+
+@overload
+def evaluate(
+    policies: Sequence[Policy] | Policy,
+    task: str | TaskSpec,
+    episodes: int | None = None,
+    seed: int = 0,
+    *,
+    seeds: Sequence[int] | None = None,
+    max_batch: int | None = None,
+    details: bool = ...,
+    backend: str = "auto",
+    max_steps: int | None = None,
+) -> np.ndarray | Evaluation: ...
 
 
 def evaluate(

@@ -64,7 +64,7 @@ def rollout_generic(
     n_pol, n_ep = compiled.n_policies, len(seeds)
     total = n_pol * n_ep
     scripted = prefixes is not None
-    if scripted:
+    if prefixes is not None:  # scripted
         if n_pol != 1 or len(prefixes) != n_ep:
             raise ValueError("prefixes need one policy and one prefix per episode")
         prefix_len = np.array([len(a) for a in prefixes], dtype=np.int64)
@@ -125,7 +125,7 @@ def rollout_generic(
                     chosen = np.where(forced, script[item, np.minimum(steps, script.shape[1] - 1)],
                                       chosen)
             finished = []
-            for i in np.flatnonzero(active):
+            for i in np.flatnonzero(active):  # type: ignore[assignment]
                 ob, reward, terminated, truncated, _ = envs[i].step(int(chosen[i]))
                 obs[i] = ob
                 ret[i] += float(reward)

@@ -46,7 +46,7 @@ from .starts import start_states
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a dependency; kept optional at run time
-    numba = None
+    numba = None  # type: ignore[assignment]
 
 TASK_CODES = {CartPoleKernel: 0, MountainCarKernel: 1, AcrobotKernel: 2}
 TWO = 2.0  # the exponent of pow, passed at run time (see the module docstring)

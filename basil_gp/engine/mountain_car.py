@@ -44,7 +44,7 @@ class MountainCarKernel:
         self._buf = np.empty((1, capacity))
         self._flag = np.empty(capacity, dtype=bool)
         self._cos = exact_math().math_cos
-        self._bound = None  # the arrays the cached views were made for
+        self._bound: tuple[np.ndarray, ...] | None = None  # the arrays the views were made for
 
     @staticmethod
     def action_values() -> np.ndarray:

@@ -19,6 +19,7 @@ work but changes no result.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ from .compiled import CompiledPolicies, PolicyBatch
 from .mountain_car import MountainCarKernel
 from .starts import start_states
 
-KERNELS = {
+KERNELS: dict[str, Any] = {
     "CartPole-v1": CartPoleKernel,
     "CartPole-v0": CartPoleKernel,
     "MountainCar-v0": MountainCarKernel,

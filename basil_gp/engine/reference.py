@@ -49,11 +49,11 @@ def reference_episode(policy: Policy, env, seed: int) -> Episode:
         ret += float(reward)
         if terminated or truncated:
             break
-    seen = np.array(seen)
-    total = np.zeros(seen.shape[1])
-    for row in seen:  # summed in step order, as the engine does
+    states = np.array(seen)
+    total = np.zeros(states.shape[1])
+    for row in states:  # summed in step order, as the engine does
         total += row
-    return Episode(ret, len(seen), total / len(seen), seen.min(0), seen.max(0), counts)
+    return Episode(ret, len(states), total / len(states), states.min(0), states.max(0), counts)
 
 
 def reference_returns(policies, task, seeds) -> np.ndarray:
