@@ -226,8 +226,9 @@ def get_task(
             is imported first, as ``gymnasium.make`` does), a spec, or a zero-argument
             callable that returns an env.
         env_kwargs: keyword arguments for ``gymnasium.make`` (``{"enable_wind": True}``).
-        obs_names, action_names: the names a policy may use for the state variables
-            and the actions (replacing the documented ones).
+        obs_names: the names a policy may use for the state variables (replacing the
+            documented ones).
+        action_names: the names a policy may use for the actions (likewise).
         max_episode_steps: the time limit (a callable task's env without one needs it).
         name: a callable task's name in messages and reports.
 

@@ -1,0 +1,60 @@
+"""MkDocs hooks for the basil-gp site (``hooks:`` in mkdocs.yml; not a page).
+
+- The notebooks in ``notebooks/`` become the pages ``notebooks/NAME.ipynb`` (rendered by
+  mkdocs-jupyter, without running them), so they live in one place only.
+- ``CHANGELOG.md`` becomes the page ``changelog.md``.
+- A link from a page to a file of the repository outside ``docs/`` (``../bench/X.md``,
+  which GitHub's view of ``docs/`` follows) points to its page on the site where it has
+  one (a notebook), else to the file in the repository.
+"""
+
+from __future__ import annotations
+
+import posixpath
+import re
+from pathlib import Path
+
+from mkdocs.plugins import event_priority
+from mkdocs.structure.files import File
+
+ROOT = Path(__file__).resolve().parent.parent
+NOTEBOOKS = ROOT / "notebooks"
+
+_OUTSIDE_LINK = re.compile(r"\]\((?P<target>(?:\.\./)+[^)#\s]+)(?P<anchor>#[^)\s]*)?\)")
+
+
+@event_priority(100)  # before mkdocs-jupyter turns .ipynb files into pages
+def on_files(files, config):
+    """Add every notebook as ``notebooks/NAME.ipynb`` and the changelog as a page."""
+    for path in sorted(NOTEBOOKS.glob("*.ipynb")):
+        # a File read from the repository root (mkdocs-jupyter's wrapper of a notebook
+        # needs a real source directory, not a generated file)
+        files.append(
+            File(
+                f"notebooks/{path.name}",
+                src_dir=str(ROOT),
+                dest_dir=config["site_dir"],
+                use_directory_urls=config["use_directory_urls"],
+            )
+        )
+    files.append(File.generated(config, "changelog.md", abs_src_path=str(ROOT / "CHANGELOG.md")))
+    return files
+
+
+def on_page_markdown(markdown: str, page, config, files) -> str:
+    """Links to files outside docs/ go to the repository."""
+    repo = config.get("repo_url", "").rstrip("/")
+    here = posixpath.dirname(page.file.src_uri)
+
+    def outside(match: re.Match) -> str:
+        target = posixpath.normpath(posixpath.join("docs", here, match.group("target")))
+        anchor = match.group("anchor") or ""
+        if target.startswith("docs/"):
+            return match.group(0)
+        if files.get_file_from_path(target) is not None:  # a page of the site (a notebook)
+            return f"]({posixpath.relpath(target, here or '.')}{anchor})"
+        if not repo:
+            return match.group(0)
+        return f"]({repo}/blob/main/{target}{anchor})"
+
+    return _OUTSIDE_LINK.sub(outside, markdown)
