@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BasilError, TaskError
+from .errors import MissingExtraError, TaskError
 from .explain import Trace, run_episode
 from .language import format_number, unparse
 from .policy import Policy
@@ -25,15 +25,6 @@ _TEXT = (34, 34, 34)
 _MUTED = (110, 110, 110)
 _HIGHLIGHT = (255, 221, 87)
 _MARK = (200, 40, 40)
-
-
-class MissingExtraError(BasilError, ImportError):
-    """An optional dependency is not installed; the message says what to install.
-
-    Example:
-        >>> issubclass(MissingExtraError, ImportError), INSTALL_HINT
-        (True, 'pip install "basil-gp[render]"')
-    """
 
 
 def _require_render_deps():
@@ -176,7 +167,8 @@ def render_gif(
     panel = _Panel(modules, policy, spec, int(seed), int(height))
     frames = []
     env = spec.make_env(render_mode="rgb_array")
-    pending: list[tuple] = []  # the newest frame waits: the last one is labelled at the end
+    # the newest frame waits: the last one is labelled at the end
+    pending: list[tuple[np.ndarray, int, int | None, float]] = []
 
     def grab(k: int, env, rule: int | None, reward: float) -> None:
         if pending:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import algorithms, checkpoint
+from ._text import plural
 from .archive import MapElites
 from .checkpoint import CHECKPOINT, OLD_CHECKPOINT
 from .config import RunConfig
@@ -144,6 +145,7 @@ def evolve(
     spec = config.task()
     config = config.with_defaults(spec)
     config.check()
+    assert config.population is not None and config.generations is not None  # defaults set
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
     jobs = n_workers(map) * CHUNKS_PER_WORKER if map is not None else 1
     toolbox = make_toolbox(
@@ -215,7 +217,7 @@ def evolve(
             raise
     search_time = toolbox_elapsed + time.perf_counter() - started
     search_cpu = toolbox_cpu + time.process_time() - cpu_started
-    generations = logbook[-1]["gen"] if len(logbook) else 0
+    generations = logbook[-1]["gen"] if logbook else 0
     if not finished:  # a finished run's checkpoint stays as it is
         final = snapshot(generations, latest.get("population", population), archive, logbook,
                          True)
@@ -458,7 +460,7 @@ def resume_config(out: str | Path, flags: dict) -> tuple[RunConfig, list[str]]:
     return config, applied
 
 
-def _check_more_generations(config: RunConfig, state: dict, out: Path) -> None:
+def _check_more_generations(config: RunConfig, state: dict, out: str | Path) -> None:
     reached = state["generation"]
     if config.generations < reached:
         raise ConfigError(
@@ -613,7 +615,7 @@ def summary_lines(result: RunResult) -> list[str]:
     best = result.best
     solved = spec.reward_threshold is not None and result.test_mean >= spec.reward_threshold
     return [
-        f"best policy ({_plural(best.n_rules, 'rule')}, {_plural(best.complexity, 'predicate')}):",
+        f"best policy ({plural(best.n_rules, 'rule')}, {plural(best.complexity, 'predicate')}):",
         "",
         *("    " + line for line in unparse(best, spec, names=True).splitlines()),
         "",
@@ -640,11 +642,7 @@ def _edits_line(edits: list[dict]) -> str:
     kept = [e["move"] for e in edits if e["accepted"] and not e.get("undone")]
     moves = f" ({', '.join(kept)})" if kept else ""
     undone = "; undone by the validation check" if any(e.get("undone") for e in edits) else ""
-    return f"{len(kept)} kept in {_plural(len(edits), 'round')}{moves}{undone}"
-
-
-def _plural(n: int, word: str) -> str:
-    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+    return f"{len(kept)} kept in {plural(len(edits), 'round')}{moves}{undone}"
 
 
 def report_markdown(result: RunResult) -> str:

@@ -226,8 +226,9 @@ def get_task(
             is imported first, as ``gymnasium.make`` does), a spec, or a zero-argument
             callable that returns an env.
         env_kwargs: keyword arguments for ``gymnasium.make`` (``{"enable_wind": True}``).
-        obs_names, action_names: the names a policy may use for the state variables
-            and the actions (replacing the documented ones).
+        obs_names: the names a policy may use for the state variables (replacing the
+            documented ones).
+        action_names: the names a policy may use for the actions (likewise).
         max_episode_steps: the time limit (a callable task's env without one needs it).
         name: a callable task's name in messages and reports.
 
@@ -422,7 +423,7 @@ def _unknown_id_message(task_id: str, module: str, env_name: str) -> str:
             f"that registers it, as in 'my_envs:{env_name or 'MyEnv-v0'}'.)"
         )
     own = {i for i, s in gym.registry.items() if _entry_module(s.entry_point) == module}
-    own = sorted(own | _REGISTERED_BY.get(module, set()))
+    own = sorted(own | _REGISTERED_BY.get(module, set()))  # type: ignore[assignment]
     if not own:
         return (
             f"unknown task id {task_id!r}: module {module!r} was imported, but "
@@ -434,7 +435,7 @@ def _unknown_id_message(task_id: str, module: str, env_name: str) -> str:
     if close:
         hint = f"; did you mean {', '.join(repr(f'{module}:{c}') for c in close)}?"
     else:
-        hint = f"; it registers {', '.join(repr(f'{module}:{c}') for c in own[:10])}"
+        hint = f"; it registers {', '.join(repr(f'{module}:{c}') for c in own[:10])}"  # type: ignore[index]
     return f"unknown task id {task_id!r}: module {module!r} does not register {env_name!r}{hint}"
 
 
