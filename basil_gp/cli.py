@@ -104,7 +104,7 @@ def run_simplify(args: argparse.Namespace) -> int:
         _check_seed(args.seed)
         policy, report = prune_unused(policy, args.env, episodes=args.episodes, seed=args.seed)
         print(report.format(), file=sys.stderr)
-    print(unparse(simplify(policy), task=args.env, names=args.names), end="")
+    print(unparse(simplify(policy, args.env), task=args.env, names=args.names), end="")
     return 0
 
 

@@ -228,7 +228,7 @@ def evolve(
     chosen, edits = _improve(chosen, toolbox, config, spec)
     search_time += time.perf_counter() - edits_started  # the edits are search, too
     search_cpu += time.process_time() - edits_cpu
-    best = simplify(chosen)  # the same action on every state, fewer predicates
+    best = simplify(chosen, spec)  # the same action on every state, fewer predicates
     best.validation, best.mean_return = chosen.validation, chosen.mean_return
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
@@ -265,7 +265,7 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     rounds = config.improve if config.improve is not None else DEFAULT_IMPROVE.get(spec.id, 0)
     if not rounds:
         return chosen, []
-    improved, log = improve(simplify(chosen), toolbox, rounds)  # dead rules freed first
+    improved, log = improve(simplify(chosen, spec), toolbox, rounds)  # dead rules freed first
     if not any(r["accepted"] for r in log):
         return chosen, log
     improved.validation = float(toolbox.validate([improved])[0])

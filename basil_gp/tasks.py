@@ -107,6 +107,11 @@ class TaskSpec:
         factory: for a callable task, the zero-argument callable that makes the env.
         fps: steps per second of simulated time, where the env's metadata says
             (``render_fps``), else ``None``.
+        finite_observations: whether observations are never NaN: ``True`` for the tasks
+            above (their documentation and physics give finite numbers) and for any
+            ``Box`` with finite bounds; ``get_task(..., finite_observations=False)``
+            opts a task out. With it, :func:`~basil_gp.verify` and
+            :func:`~basil_gp.simplify` read a failed predicate as its complement.
 
     Example:
         >>> spec = get_task("CartPole-v1")
@@ -114,6 +119,8 @@ class TaskSpec:
         (4, 2, 500)
         >>> spec.obs_names[2], spec.action_names[1]
         ('pole_angle', 'push_right')
+        >>> spec.finite_observations
+        True
     """
 
     id: str
@@ -130,6 +137,7 @@ class TaskSpec:
     env_kwargs: tuple[tuple[str, Any], ...] = field(default=(), hash=False)
     factory: Callable[[], Any] | None = field(default=None, hash=False)
     fps: float | None = None
+    finite_observations: bool = False
 
     @property
     def is_custom(self) -> bool:
@@ -218,6 +226,7 @@ def get_task(
     action_names: Sequence[str] | None = None,
     max_episode_steps: int | None = None,
     name: str | None = None,
+    finite_observations: bool | None = None,
 ) -> TaskSpec:
     """The :class:`TaskSpec` of a task; a spec passes through (with any overrides).
 
@@ -230,6 +239,8 @@ def get_task(
             and the actions (replacing the documented ones).
         max_episode_steps: the time limit (a callable task's env without one needs it).
         name: a callable task's name in messages and reports.
+        finite_observations: whether the observations are never NaN (default: the
+            documented tasks, and any ``Box`` with finite bounds).
 
     Raises:
         TaskError: an unknown id (with close matches), a module that cannot be
@@ -264,6 +275,8 @@ def get_task(
         changes["action_names"] = _check_names(action_names, spec.n_actions, "action", spec.id)
     if max_episode_steps is not None and spec.factory is None:
         changes["max_episode_steps"] = _check_limit(max_episode_steps)
+    if finite_observations is not None:
+        changes["finite_observations"] = bool(finite_observations)
     return replace(spec, **changes) if changes else spec
 
 
@@ -370,6 +383,8 @@ def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
         ranges=known.get("ranges"),
         env_kwargs=env_kwargs,
         fps=float(fps) if isinstance(fps, (int, float)) and fps > 0 else None,
+        finite_observations=bool(known)
+        or bool(np.all(np.isfinite(obs_space.low)) and np.all(np.isfinite(obs_space.high))),
     )
 
 

@@ -8,6 +8,21 @@ infinities and NaN included, so every lint below is exact and conservative: it i
 reported only when it holds on every state, and ``simplify`` removes only what the lints
 report.
 
+With a task whose observations are never NaN (``TaskSpec.finite_observations``: all of
+Gymnasium's tasks here), a rule's failure says something too: ``s[5] < 0`` failing means
+``s[5] >= 0``. The states that reach a rule are then a union of boxes (the whole space
+less every earlier rule's box), and three more lints follow from it:
+
+- ``implied-by-earlier``: a predicate that holds on every state that reaches its rule
+  and meets the rule's other predicates (``elif s[5] > -26`` after ``if s[5] < 0``).
+- ``always-fires``: a rule whose every predicate is so implied: it fires on every state
+  that reaches it, so its action becomes the fallback and the rule goes.
+- ``unreachable-rule``: a rule that no state reaching it meets (the earlier rules
+  together cover its box), or one after a rule that always fires.
+
+Without a finite domain (no task, or a task that opts out), these are not reported: on a
+NaN observation every comparison fails, so a failed rule implies nothing.
+
 The lints, by ``kind``:
 
 - ``duplicate-predicate``: a predicate equal to an earlier one in the same rule.
@@ -41,10 +56,23 @@ KINDS: tuple[str, ...] = (
     "shadowed-rule",
     "subsumed-rule",
     "repeats-fallback",
+    "implied-by-earlier",
+    "always-fires",
+    "unreachable-rule",
 )
 """Every lint kind, in the order a rule's lints are listed."""
 
+FINITE_KINDS: tuple[str, ...] = ("implied-by-earlier", "always-fires", "unreachable-rule")
+"""The lint kinds that need observations that are never NaN (a finite domain)."""
+
 Box = dict[int, tuple[float, float]]
+# (lower, lower included, upper, upper included): a failed predicate includes its bound
+Interval = tuple[float, bool, float, bool]
+FREE: Interval = (-math.inf, False, math.inf, False)
+Region = list[dict[int, Interval]]  # a union of disjoint boxes; a missing dim is FREE
+# Boxes a region may split into before the finite-domain lints stop looking (they then
+# report nothing more for the rest of the policy: conservative, never wrong)
+MAX_PIECES = 5000
 
 
 @dataclass(frozen=True, slots=True)
@@ -172,31 +200,71 @@ def verify(text_or_policy: str | Policy, task: str | TaskSpec | None = None) -> 
         problems = policy_task_problems(policy, spec)
         report.checks.append((f"task {spec.id}", not problems))
         report.errors += problems
-    report.lints = lints(policy)
+    report.lints = lints(policy, finite=_finite(spec, None))
     report.valid = not report.errors
     return report
 
 
-def simplify(policy: Policy) -> Policy:
+def simplify(
+    policy: Policy, task: str | TaskSpec | None = None, *, finite: bool | None = None
+) -> Policy:
     """An equivalent policy without what :func:`verify` lints: same action on every state.
 
     Removes duplicated and implied predicates, rules that never hold, rules an earlier
-    rule shadows, and trailing rules that repeat the fallback. A policy keeps at least
-    one rule: if every rule could go, the first rule that can fire and repeats the
-    fallback stays (it picks the fallback either way; it is not linted); if no rule can
-    fire at all, the first rule stays (it never fires) and keeps its ``never-holds``
-    lint. The result is a new policy (no fitness); ``policy`` is not changed.
+    rule shadows, and trailing rules that repeat the fallback; with a finite domain also
+    predicates the earlier rules' failures imply, rules that always fire (their action
+    becomes the fallback) and rules no state reaches. Repeated until nothing is left to
+    remove. A policy keeps at least one rule: if every rule could go, the first rule
+    that can fire and repeats the fallback stays (it picks the fallback either way; it
+    is not linted); if no rule can fire at all, the first rule stays (it never fires) and
+    keeps its ``never-holds`` lint. The result is a new policy (no fitness); ``policy``
+    is not changed.
+
+    Args:
+        policy: the policy to simplify.
+        task: its task: the finite-domain lints apply where the task's observations are
+            never NaN (``TaskSpec.finite_observations``).
+        finite: whether observations are never NaN, in place of the task's say (no task
+            and no ``finite``: NaN may occur, as ``Policy.act`` allows).
 
     Example:
         >>> p = parse("if s[0] > 0.3 and s[0] > 0.5 then 1\\nelif s[0] > 0.7 then 2\\nelse 0")
         >>> print(unparse(simplify(p)), end="")
         if s[0] > 0.5 then 1
         else 0
+        >>> p = parse("if s[5] < 0 then 0 elif s[4] > 1 then 2 elif s[5] > -26 then 1 else 2")
+        >>> print(unparse(simplify(p, "Acrobot-v1")), end="")
+        if s[5] < 0.0 then 0
+        elif s[4] > 1.0 then 2
+        else 1
     """
-    found = lints(policy)
+    finite = _finite(get_task(task) if task is not None else None, finite)
+    current = policy
+    for _ in range(len(policy) + 2):  # each pass removes something, or is the last
+        simpler = _apply(current, lints(current, finite=finite))
+        if simpler == current:
+            break
+        current = simpler
+    return Policy(list(current), fallback=current.fallback)
+
+
+def _finite(spec: TaskSpec | None, finite: bool | None) -> bool:
+    if finite is not None:
+        return bool(finite)
+    return bool(spec is not None and spec.finite_observations)
+
+
+def _apply(policy: Policy, found: list[Lint]) -> Policy:
+    """``policy`` without what ``found`` reports (see :func:`simplify`)."""
     drop_rules = {lint.rule for lint in found if lint.predicate is None}
     drop_predicates = {(lint.rule, lint.predicate) for lint in found if lint.predicate}
+    fallback = policy.fallback
+    always = [lint.rule for lint in found if lint.kind == "always-fires"]
+    if always:
+        fallback = policy[always[0] - 1].action
     if policy and len(drop_rules) == len(policy):
+        if always:
+            return policy  # never the case after the NaN-safe lints; kept whole if it were
         drop_rules.discard(1)  # every rule never holds: keep one, it never fires
     rules = [
         Rule(
@@ -210,16 +278,32 @@ def simplify(policy: Policy) -> Policy:
         for number, rule in enumerate(policy, start=1)
         if number not in drop_rules
     ]
-    return Policy(rules, fallback=policy.fallback)
+    return Policy(rules, fallback=fallback)
 
 
-def lints(policy: Policy) -> list[Lint]:
+def lints(policy: Policy, *, finite: bool = False) -> list[Lint]:
     """Every lint of ``policy``, by rule, predicate lints first (see the module notes).
+
+    Args:
+        policy: the policy to check.
+        finite: observations are never NaN, so the finite-domain lints apply too.
 
     Example:
         >>> [str(x) for x in lints(parse("if s[1] > 0 then 2 elif s[1] > 1 then 0 else 1"))]
         ['rule 2: never fires: rule 1 comes first and holds wherever rule 2 does (warning)']
+        >>> p = parse("if s[5] < 0 then 0 elif s[5] > -26 then 1 else 2")
+        >>> lints(p), [lint.kind for lint in lints(p, finite=True)]
+        ([], ['implied-by-earlier', 'always-fires'])
     """
+    found = _nan_safe_lints(policy)
+    if finite:
+        found += _finite_lints(policy, found)
+        found.sort(key=lambda lint: (lint.rule, KINDS.index(lint.kind), lint.predicate or 0))
+    return found
+
+
+def _nan_safe_lints(policy: Policy) -> list[Lint]:
+    """The lints that hold whatever the observations, NaN included."""
     boxes = [_box(rule) for rule in policy]
     found: list[Lint] = []
     dead: set[int] = set()
@@ -253,6 +337,113 @@ def lints(policy: Policy) -> list[Lint]:
     found += trailing + _subsumed_lints(policy, boxes, dead | {x.rule - 1 for x in trailing})
     found.sort(key=lambda lint: (lint.rule, KINDS.index(lint.kind), lint.predicate or 0))
     return found
+
+
+def _finite_lints(policy: Policy, found: list[Lint]) -> list[Lint]:
+    """The finite-domain lints of what stays of ``policy`` once ``found`` is removed,
+    numbered as ``policy`` numbers its rules and predicates."""
+    gone_rules = {lint.rule for lint in found if lint.predicate is None}
+    gone_predicates = {(lint.rule, lint.predicate) for lint in found if lint.predicate}
+    if policy and len(gone_rules) == len(policy):
+        return []  # the degenerate cases of simplify: nothing more to say
+    new: list[Lint] = []
+    reach: Region = [{}]  # the states that reach the current rule: all, at first
+    after = None  # the rule that always fires, once one does
+    for number, rule in enumerate(policy, start=1):
+        if number in gone_rules:
+            continue
+        if after is not None:
+            new.append(Lint(number, "unreachable-rule",
+                            f"never fires: rule {after} always fires before it"))
+            continue
+        kept = [(k, p) for k, p in enumerate(rule.predicates, start=1)
+                if (number, k) not in gone_predicates]
+        preds = [p for _, p in kept]
+        if not preds or len(reach) > MAX_PIECES:
+            break  # a rule of no predicates already always fires; a region too large
+        if not _restrict(reach, preds):
+            new.append(Lint(number, "unreachable-rule",
+                            "never fires: the earlier rules fire on every state where it "
+                            "holds"))
+            continue
+        implied, keep = [], []
+        for j, (k, pred) in enumerate(kept):
+            others = keep + preds[j + 1 :]
+            if _within(_restrict(reach, others), pred):
+                implied.append((k, pred))
+            else:
+                keep.append(pred)
+        for k, pred in implied:
+            new.append(Lint(number, "implied-by-earlier",
+                            f"predicate {_text(pred)} always holds here: the earlier rules "
+                            "failing imply it", k))
+        if not keep and number > 1:
+            new.append(Lint(number, "always-fires",
+                            f"always fires once reached (the earlier rules failing imply "
+                            f"its condition): its action {rule.action} can be the fallback"))
+            after = number
+            continue
+        reach = _subtract(reach, preds)
+    return new
+
+
+def _half(pred: Predicate, holds: bool = True) -> Interval:
+    """The values of ``s[pred.dim]`` where ``pred`` holds (or, ``holds=False``, fails)."""
+    t = pred.threshold
+    if (pred.op == ">") == holds:
+        return (t, not holds, math.inf, False)
+    return (-math.inf, False, t, not holds)
+
+
+def _meet(a: Interval, b: Interval) -> Interval:
+    lo, lo_in = max((a[0], not a[1]), (b[0], not b[1]))
+    hi, hi_in = min((a[2], a[3]), (b[2], b[3]))
+    return (lo, not lo_in, hi, hi_in)
+
+
+def _empty(v: Interval) -> bool:
+    return v[0] > v[2] or (v[0] == v[2] and not (v[1] and v[3]))
+
+
+def _narrow(box: dict[int, Interval], pred: Predicate, holds: bool = True):
+    """``box`` where ``pred`` holds (or fails), or ``None`` if nothing is left."""
+    v = _meet(box.get(pred.dim, FREE), _half(pred, holds))
+    if _empty(v):
+        return None
+    return {**box, pred.dim: v}
+
+
+def _restrict(region: Region, preds) -> Region:
+    """The part of ``region`` where every one of ``preds`` holds."""
+    out = []
+    for box in region:
+        for pred in preds:
+            box = _narrow(box, pred)
+            if box is None:
+                break
+        else:
+            out.append(box)
+    return out
+
+
+def _subtract(region: Region, preds) -> Region:
+    """The part of ``region`` where some of ``preds`` fails, as disjoint boxes: for each
+    ``k``, the first ``k`` hold and the ``k``-th fails."""
+    out = []
+    for box in region:
+        for pred in preds:
+            piece = _narrow(box, pred, holds=False)
+            if piece is not None:
+                out.append(piece)
+            box = _narrow(box, pred)
+            if box is None:
+                break
+    return out
+
+
+def _within(region: Region, pred: Predicate) -> bool:
+    """Whether ``pred`` holds on every state of ``region``."""
+    return all(_narrow(box, pred, holds=False) is None for box in region)
 
 
 def _parse_for_report(text: str, spec: TaskSpec | None, report: VerifyReport) -> Policy | None:

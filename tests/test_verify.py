@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 from basil_gp.errors import PolicySyntaxError, TaskError
 from basil_gp.language import parse, unparse
 from basil_gp.policy import Policy, Predicate, Rule
+from basil_gp.tasks import get_task
 from basil_gp.verify import KINDS, Lint, VerifyReport, lints, simplify, verify
 
 CARTPOLE = "if s[2] > -0.02 and s[3] > -0.30 then 1 else 0"
@@ -165,9 +166,15 @@ def test_cartpole_paper_policy_has_nothing_to_report():
     assert simplify(parse(CARTPOLE)) == parse(CARTPOLE)
 
 
-def test_mountaincar_paper_policy_has_nothing_to_report():
+def test_mountaincar_paper_policy_is_three_rules_on_finite_states():
+    assert verify(MOUNTAINCAR).lints == []  # NaN positions reach rule 5 (below)
     report = verify(MOUNTAINCAR, task="MountainCar-v0")
-    assert report.valid and report.lints == []
+    assert report.valid
+    assert [(lint.rule, lint.kind) for lint in report.lints] == [
+        (4, "implied-by-earlier"),
+        (4, "always-fires"),
+        (5, "unreachable-rule"),
+    ]
     assert report.text == (
         "if s[1] > 0.0 then 2\n"
         "elif s[0] > 0.3 and s[0] < 0.6 and s[1] > -0.07 then 0\n"
@@ -178,6 +185,10 @@ def test_mountaincar_paper_policy_has_nothing_to_report():
     )
     policy = parse(MOUNTAINCAR)
     assert simplify(policy) == policy
+    assert unparse(simplify(policy, "MountainCar-v0")).splitlines()[2:] == [
+        "elif s[0] > 0.3 then 2",
+        "else 0",
+    ]
 
 
 def test_mountaincar_last_rule_is_reachable_only_on_nan_and_is_kept():
@@ -379,7 +390,122 @@ def test_lints_are_sorted_and_kinds_are_known():
         "shadowed-rule",
         "subsumed-rule",
         "repeats-fallback",
+        "implied-by-earlier",
+        "always-fires",
+        "unreachable-rule",
     }
+
+
+# --- a finite domain: failed rules imply their complement ---------------------------------
+
+FINITE_GRID = [x for x in GRID if not math.isnan(x)]
+finite_states = st.lists(
+    st.lists(
+        st.one_of(
+            st.sampled_from(THRESHOLDS + AWKWARD_VALUES[:-1]),
+            st.floats(allow_nan=False, allow_infinity=True),
+        ),
+        min_size=6,
+        max_size=6,
+    ),
+    min_size=1,
+    max_size=30,
+)
+
+
+@settings(deadline=None, max_examples=300)
+@given(policies(), finite_states)
+def test_finite_simplify_picks_the_same_action_on_every_finite_state(policy, sample):
+    simple = simplify(policy, finite=True)
+    for state in sample:
+        assert simple.act(state) == policy.act(state), (unparse(policy), state)
+
+
+@settings(deadline=None, max_examples=150)
+@given(policies(max_dim=1))
+def test_finite_simplify_is_equivalent_on_a_grid_of_boundary_values(policy):
+    simple = simplify(policy, finite=True)
+    for state in itertools.product(FINITE_GRID, repeat=2):
+        assert simple.act(state) == policy.act(state), (unparse(policy), state)
+
+
+@settings(deadline=None, max_examples=300)
+@given(policies())
+def test_finite_simplify_is_idempotent_and_no_larger_than_the_nan_safe_one(policy):
+    simple = simplify(policy, finite=True)
+    assert simplify(simple, finite=True) == simple
+    assert len(simple) <= len(simplify(policy))
+    assert simple.complexity <= simplify(policy).complexity
+    if not all(never_holds(rule) for rule in policy):
+        assert lints(simple, finite=True) == []
+
+
+ACROBOT_MEDIAN = (
+    "if s[4] < 0 and s[3] > -0.4 then 2\n"
+    "elif s[4] < -2 and s[5] > -6 then 2\n"
+    "elif s[5] < 0 then 0\n"
+    "elif s[4] < 2 then 2\n"
+    "elif s[5] > -26 then 1\n"
+    "else 2"
+)
+
+
+def test_a_predicate_implied_by_an_earlier_rule_failing_is_reported_and_removed():
+    report = verify(ACROBOT_MEDIAN, task="Acrobot-v1")
+    assert [(lint.rule, lint.kind, lint.predicate) for lint in report.lints] == [
+        (5, "implied-by-earlier", 1),
+        (5, "always-fires", None),
+    ]
+    simple = simplify(parse(ACROBOT_MEDIAN), "Acrobot-v1")
+    assert unparse(simple).splitlines()[-2:] == ["elif s[4] < 2.0 then 2", "else 1"]
+    assert verify(simple, task="Acrobot-v1").clean
+
+
+def test_without_a_finite_domain_nan_keeps_the_later_rule():
+    policy = parse(ACROBOT_MEDIAN)
+    assert verify(policy).lints == []
+    assert simplify(policy) == policy
+    opted_out = get_task("Acrobot-v1", finite_observations=False)
+    assert not opted_out.finite_observations
+    assert simplify(policy, opted_out) == policy
+    # the reason: NaN fails both s[5] < 0 and s[5] > -26
+    state = [0.0, 0.0, 0.0, 0.0, 3.0, math.nan]
+    assert policy.act(state) == 2 != simplify(policy, "Acrobot-v1").act(state)
+
+
+def test_a_rule_the_earlier_rules_cover_together_is_unreachable():
+    text = (
+        "if s[0] > 0 and s[1] > 0 then 1 elif s[0] > 0 and s[1] < 1 then 2 "
+        "elif s[0] > 0.5 then 0 else 1"
+    )
+    policy = parse(text)
+    assert lints(policy) == []  # s[1] NaN: rules 1 and 2 fail, rule 3 fires
+    assert [(x.rule, x.kind, x.predicate) for x in lints(policy, finite=True)] == [
+        (2, "implied-by-earlier", 2),  # s[0] > 0 and rule 1 failed: s[1] <= 0 < 1
+        (3, "unreachable-rule", None),
+    ]
+    simple = simplify(policy, finite=True)
+    assert unparse(simple).splitlines() == [
+        "if s[0] > 0.0 and s[1] > 0.0 then 1",
+        "elif s[0] > 0.0 then 2",
+        "else 1",
+    ]
+    for state in itertools.product(FINITE_GRID, repeat=2):
+        assert simple.act(state) == policy.act(state)
+
+
+def test_the_rules_after_one_that_always_fires_are_unreachable():
+    text = "if s[0] > 0 then 1 elif s[0] < 1 then 2 elif s[1] > 0 then 0 else 1"
+    found = [(x.rule, x.kind) for x in lints(parse(text), finite=True)]
+    assert found == [(2, "implied-by-earlier"), (2, "always-fires"), (3, "unreachable-rule")]
+    assert unparse(simplify(parse(text), finite=True)) == "if s[0] > 0.0 then 1\nelse 2\n"
+
+
+def test_gymnasium_tasks_have_finite_observations_and_custom_specs_may_opt_out():
+    for task in ("CartPole-v1", "MountainCar-v0", "Acrobot-v1"):
+        assert get_task(task).finite_observations
+    spec = get_task("MountainCar-v0")
+    assert not dataclasses.replace(spec, finite_observations=False).finite_observations
 
 
 # --- degenerate cases: a policy keeps one rule -------------------------------------------
