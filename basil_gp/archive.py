@@ -221,12 +221,7 @@ class MapElites:
         from .language import unparse
 
         return {
-            "format": "basil-gp archive",
-            "version": 1,
-            "labels": list(self.labels),
-            "bins": list(self.bins),
-            "ranges": [list(r) for r in self.ranges],
-            "qd_offset": self.qd_offset,
+            **self.grid(),
             "elites": [
                 {
                     "cell": list(cell),
@@ -241,6 +236,17 @@ class MapElites:
                 }
                 for cell, elite in self.items()
             ],
+        }
+
+    def grid(self) -> dict:
+        """:meth:`to_dict` without the elites: the format and the grid."""
+        return {
+            "format": "basil-gp archive",
+            "version": 1,
+            "labels": list(self.labels),
+            "bins": list(self.bins),
+            "ranges": [list(r) for r in self.ranges],
+            "qd_offset": self.qd_offset,
         }
 
     def save(self, path: str | Path) -> None:

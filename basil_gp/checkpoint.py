@@ -139,10 +139,8 @@ def policy_from_data(data: Any) -> Policy:
 
 def archive_to_data(archive) -> dict:
     """The archive's grid (as in ``archive.json``), its elites in full and its RNG state."""
-    grid = archive.to_dict()
-    del grid["elites"]
     return {
-        **grid,
+        **archive.grid(),
         "elites": [policy_to_data(elite) for _, elite in archive.items()],
         "rng": rng_to_data(archive._rng),
     }
@@ -199,7 +197,11 @@ def rng_to_data(rng: random.Random) -> list:
         >>> again.random() == rng.random()
         True
     """
-    version, internal, gauss = rng.getstate()
+    return _state_to_data(rng.getstate())
+
+
+def _state_to_data(state: tuple) -> list:
+    version, internal, gauss = state
     return [version, list(internal), gauss]
 
 
@@ -221,19 +223,71 @@ def rng_from_data(data: Any) -> tuple:
 def snapshot(*, config: dict, generation: int, population, archive, logbook, rng,
              elapsed: float, cpu: float, finished: bool = False) -> dict:
     """The run's state as JSON data (policies as text: later changes do not reach it)."""
-    return {
-        "format": FORMAT,
-        "version": VERSION,
-        "config": _plain(config),
-        "generation": int(generation),
-        "finished": bool(finished),
-        "elapsed": float(elapsed),
-        "cpu": float(cpu),
-        "rng": rng_to_data(rng),
-        "population": [policy_to_data(p) for p in population],
-        "archive": archive_to_data(archive),
-        "logbook": logbook_to_data(logbook),
-    }
+    return freeze(config=config, generation=generation, population=population,
+                  archive=archive, logbook=logbook, rng=rng, elapsed=elapsed, cpu=cpu,
+                  finished=finished).data()
+
+
+class Frozen:
+    """A run's state captured cheaply (references, fitness values, random states), for
+    :meth:`data` to write out later as :func:`snapshot` would have then.
+
+    A search captures one every generation but writes one only every few: the capture
+    copies what a later generation changes in place (a policy's fitness and figures,
+    the archive's cells, the random states, the logbook's length) and shares the rest
+    (rules are immutable; an archive keeps its own copies of its elites).
+    """
+
+    def __init__(self, *, config: dict, generation: int, population, archive, logbook, rng,
+                 elapsed: float, cpu: float, finished: bool = False):
+        self.head = {
+            "format": FORMAT,
+            "version": VERSION,
+            "config": _plain(config),
+            "generation": int(generation),
+            "finished": bool(finished),
+            "elapsed": float(elapsed),
+            "cpu": float(cpu),
+        }
+        self.rng = rng.getstate()
+        self.population = [_capture(p) for p in population]
+        self.grid = archive.grid()
+        self.elites = [(cell, elite, _capture(elite)) for cell, elite in archive.items()]
+        self.archive_rng = archive._rng.getstate()
+        self.header = list(logbook.header or ())
+        self.records = list(logbook)
+
+    def data(self) -> dict:
+        """The state as JSON data, exactly :func:`snapshot`'s at the capture."""
+        return {
+            **self.head,
+            "rng": _state_to_data(self.rng),
+            "population": [_policy_data(p, held) for p, held in self.population],
+            "archive": {
+                **self.grid,
+                "elites": [_policy_data(elite, held) for _, elite, held in self.elites],
+                "rng": _state_to_data(self.archive_rng),
+            },
+            "logbook": {"header": self.header, "records": [_plain(dict(r)) for r in self.records]},
+        }
+
+
+def freeze(**state) -> Frozen:
+    """:class:`Frozen` of the keywords of :func:`snapshot`."""
+    return Frozen(**state)
+
+
+def _capture(policy: Policy) -> tuple[Policy, tuple]:
+    fields = tuple((name, policy.__dict__[name]) for name in _FIELDS if name in policy.__dict__)
+    return policy, (tuple(policy.fitness.values), fields)
+
+
+def _policy_data(policy: Policy, held: tuple) -> dict:
+    values, fields = held
+    data = {"text": unparse(policy), "fitness": [float(v) for v in values]}
+    for name, value in fields:
+        data[name] = _plain(value)
+    return data
 
 
 def encode(state: dict) -> str:

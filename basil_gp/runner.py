@@ -170,8 +170,8 @@ def evolve(
     started, cpu_started = time.perf_counter(), time.process_time()
     latest: dict = {}
 
-    def snapshot(gen, population, archive, logbook, finished=False) -> dict:
-        return checkpoint.snapshot(
+    def snapshot(gen, population, archive, logbook, finished=False) -> checkpoint.Frozen:
+        return checkpoint.freeze(
             config=config.to_dict(),
             generation=gen,
             population=population,
@@ -184,11 +184,12 @@ def evolve(
         )
 
     def on_generation(gen, population, archive, logbook):
-        # Taken now, as plain data: the next generation evaluates this population in place.
+        # Captured now (written out only when a checkpoint is due): the next generation
+        # evaluates this population in place.
         latest["state"] = snapshot(gen, population, archive, logbook)
         latest["population"] = population
         if gen % config.checkpoint_every == 0:
-            write_checkpoint(out, latest["state"])
+            write_checkpoint(out, latest["state"].data())
         if progress is not None:
             progress(gen, logbook[-1], archive)
 
@@ -211,14 +212,14 @@ def evolve(
             )
         except KeyboardInterrupt:
             if "state" in latest:  # the last complete generation
-                write_checkpoint(out, latest["state"])
+                write_checkpoint(out, latest["state"].data())
             raise
     search_time = toolbox_elapsed + time.perf_counter() - started
     search_cpu = toolbox_cpu + time.process_time() - cpu_started
     generations = logbook[-1]["gen"] if len(logbook) else 0
     if not finished:  # a finished run's checkpoint stays as it is
         final = snapshot(generations, latest.get("population", population), archive, logbook,
-                         True)
+                         True).data()
         final.update(elapsed=search_time, cpu=search_cpu,
                      stopped=_stopped(logbook, toolbox, config, patience))
         write_checkpoint(out, final)

@@ -218,3 +218,35 @@ def test_edits_run_on_a_task_without_a_native_kernel(tmp_path):
                        validation_episodes=20, test_episodes=10, patience=None)
     result = evolve(config, tmp_path / "run")
     assert len(result.edits) == 1 and set(result.edits[0]) >= {"move", "gain", "accepted"}
+
+
+WARM_CHECK = """
+from basil_gp import parse
+from basil_gp.engine import branch_values, evaluate, jit
+from basil_gp.engine.evaluate import warm_up
+
+warm_up("{task}")
+kernels = (jit._rollout, jit._branch_values)
+warm = [len(k.signatures) for k in kernels]
+policy = parse("if s[0] > 0 and s[1] < 0 then 1 else 0")
+evaluate([policy], "{task}", episodes=2)
+branch_values(policy, "{task}", [3, 4])
+print(warm, [len(k.signatures) for k in kernels])
+"""
+
+
+@pytest.mark.parametrize("task", ["MountainCar-v0", "Acrobot-v1"])
+def test_warm_up_loads_every_kernel_the_search_and_the_edits_use(task):
+    # a fresh process: nothing loaded before warm_up; the search and the edits then
+    # call the kernels with the very types warm_up compiled (no new signature)
+    import subprocess
+    import sys
+
+    from basil_gp.engine.jit import jit_ready
+
+    if not jit_ready():
+        pytest.skip("the compiled kernels are not in use on this machine")
+    done = subprocess.run([sys.executable, "-c", WARM_CHECK.format(task=task)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split("\n")[0] == "[1, 1] [1, 1]"

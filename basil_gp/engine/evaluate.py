@@ -275,9 +275,10 @@ def branch_values(
 
 
 def warm_up(task: str | TaskSpec) -> None:
-    """Load the compiled kernel ``task`` runs on (compiling it after an install), so that
-    the first timed evaluation does not pay for it; one short episode, nothing if the
-    task has no native kernel.
+    """Load the compiled kernels ``task`` runs on (compiling them after an install), so
+    that the first timed evaluation does not pay for them: the rollout kernel (one
+    short episode) and the branching kernel of the edits (one episode branched at its
+    first step); nothing if the task has no native kernel.
 
     Example:
         >>> warm_up("CartPole-v1")
@@ -285,6 +286,12 @@ def warm_up(task: str | TaskSpec) -> None:
     spec = get_task(task)
     if task_kernel(spec) is not None:
         evaluate([Policy([], 0)], spec, episodes=1)
+        if _compiled_ready("auto"):
+            from .jit import branch_values_jit
+
+            # a stride of the whole time limit: one branch point, a few episodes' steps
+            branch_values_jit(task_kernel(spec), compile_policies([Policy([], 0)]), spec.id,
+                              [0], _time_limit(spec), _time_limit(spec))
 
 
 def _compiled_ready(backend: str) -> bool:
