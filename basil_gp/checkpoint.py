@@ -250,7 +250,7 @@ class Frozen:
             "cpu": float(cpu),
         }
         self.rng = rng.getstate()
-        self.population = [_capture(p) for p in population]
+        self.population = [(p, _capture(p)) for p in population]
         self.grid = archive.grid()
         self.elites = [(cell, elite, _capture(elite)) for cell, elite in archive.items()]
         self.archive_rng = archive._rng.getstate()
@@ -277,9 +277,9 @@ def freeze(**state) -> Frozen:
     return Frozen(**state)
 
 
-def _capture(policy: Policy) -> tuple[Policy, tuple]:
+def _capture(policy: Policy) -> tuple:
     fields = tuple((name, policy.__dict__[name]) for name in _FIELDS if name in policy.__dict__)
-    return policy, (tuple(policy.fitness.values), fields)
+    return tuple(policy.fitness.values), fields
 
 
 def _policy_data(policy: Policy, held: tuple) -> dict:
