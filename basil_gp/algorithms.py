@@ -47,6 +47,7 @@ def basil(
     on_generation: Callable | None = None,
     improve_every: int | None = None,
     iterate_every: int | None = None,
+    improve_stall: int | None = None,
 ):
     """Evolve ``population`` into the quality-diversity ``archive`` (Algorithm 1).
 
@@ -57,7 +58,8 @@ def basil(
                 fitness(π) = mean return − λ · predicates(π)
             for π in P: Q[d(π)] ← π  if the cell is empty or π is strictly fitter
             elites ← the top K of Q (toolbox.select_elites: behavioural twins once)
-            every k generations: π* ← toolbox.improve / toolbox.iterate (best elite);
+            every k generations, or after every s generations without progress:
+                π* ← toolbox.improve / toolbox.iterate (best elite);
                 Q[d(π*)] ← π*, and π* is bred from
             stop if the best elite's mean on the validation episodes reaches the
                 target, or has not improved for `patience` generations
@@ -99,6 +101,12 @@ def basil(
             round of policy iteration on action values, :func:`basil_gp.surrogate.iterate`)
             may return a better policy, which joins the archive (default:
             ``toolbox.config["iterate_every"]`` where the toolbox has one, else off).
+        improve_stall: after every this many generations in a row without a better
+            validation score, ``toolbox.improve(best, gen, rounds=r)`` (``r``:
+            ``toolbox.config["stall_rounds"]``, else 2) may return a better policy, which
+            joins the archive and is bred from: a way out of a basin the genetic
+            algorithm does not leave (default: ``toolbox.config["improve_stall"]``
+            where the toolbox has one, else off).
 
     Returns:
         ``(archive, logbook)``.
@@ -116,6 +124,9 @@ def basil(
         improve_every = getattr(toolbox, "config", {}).get("improve_every", 0)
     if iterate_every is None:
         iterate_every = getattr(toolbox, "config", {}).get("iterate_every", 0)
+    if improve_stall is None:
+        improve_stall = getattr(toolbox, "config", {}).get("improve_stall", 0)
+    stall_rounds = getattr(toolbox, "config", {}).get("stall_rounds", 2)
     clash = sorted(set(stats.fields) & set(LOG_FIELDS)) if stats else []
     if clash:
         raise ConfigError(
@@ -136,6 +147,8 @@ def basil(
         better = None
         if improve_every and gen % improve_every == 0:
             better = toolbox.improve(archive.best, gen)
+        if improve_stall and stale and stale % improve_stall == 0:
+            better = toolbox.improve(better or archive.best, gen, rounds=stall_rounds) or better
         if iterate_every and gen % iterate_every == 0:
             better = toolbox.iterate(better or archive.best, gen) or better
         if better is not None:

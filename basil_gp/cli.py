@@ -288,6 +288,7 @@ _EVOLVE_KEYS = (
     "horizon",
     "improve",
     "improve_every",
+    "improve_stall",
     "iterate_every",
     "test_episodes",
     "test_elites",
@@ -778,6 +779,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="K",
         help="every K generations, advantage-guided edits of the best elite (0: none, the default)",
+    )
+    p.add_argument(
+        "--improve-stall",
+        dest="improve_stall",
+        type=int,
+        metavar="K",
+        help="after every K generations without progress on validation, rounds of "
+        "advantage-guided edits of the best elite (0: none)",
     )
     p.add_argument(
         "--iterate-every",

@@ -50,6 +50,7 @@ class RunConfig:
     horizon: int | None = None
     improve: int | None = None
     improve_every: int | None = None
+    improve_stall: int | None = None
     iterate_every: int | None = None
     test_episodes: int = 1000
     test_elites: int | None = None
@@ -120,6 +121,7 @@ class RunConfig:
             "confirm_episodes": self.confirm_episodes,
             "horizon": self.horizon,
             "improve_every": self.improve_every,
+            "improve_stall": self.improve_stall,
             "iterate_every": self.iterate_every,
         }
 
@@ -150,7 +152,7 @@ class RunConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{key} must be a whole number >= 1, got {value!r}")
-        for key in ("improve", "improve_every", "iterate_every", "horizon"):
+        for key in ("improve", "improve_every", "improve_stall", "iterate_every", "horizon"):
             value = getattr(self, key)
             if value is not None and (
                 isinstance(value, bool) or not isinstance(value, int) or value < 0

@@ -62,6 +62,8 @@ BASE_DEFAULTS = dict(
     max_batch=None,
     target=None,
     improve_every=0,
+    improve_stall=0,
+    stall_rounds=2,
     iterate_every=0,
     branch_points=None,
     branch_hold=1,
@@ -165,6 +167,8 @@ def make_toolbox(
             before they meet the archive (for noisy tasks; 0 turns it off).
             ``improve_every=k``: every ``k`` generations the best elite gets a round of
             advantage-guided edits (:mod:`basil_gp.improve`; 0 turns it off).
+            ``improve_stall=k, stall_rounds=r``: after every ``k`` generations without
+            progress on validation, the best elite gets up to ``r`` rounds of edits.
             ``iterate_every=k``: every ``k`` generations the best elite gets a round of
             policy iteration on action values (:func:`basil_gp.surrogate.iterate`).
             ``horizon=h``: the episodes that set fitness (``evaluate``,
@@ -280,6 +284,8 @@ def _check_config(cfg: dict) -> None:
     positive_int("chunk_size", 0)
     positive_int("jobs")
     positive_int("improve_every", 0)
+    positive_int("improve_stall", 0)
+    positive_int("stall_rounds")
     positive_int("iterate_every", 0)
     positive_int("confirm", 0)
     positive_int("confirm_episodes")

@@ -138,7 +138,7 @@ def run(
         patience=None,
     )
     chosen = algorithms.select_final(container, toolbox)
-    best = simplify(chosen)
+    best = simplify(chosen, spec)  # finite observations: failed rules imply their complement
     seeds = test_seeds(1000)
     returns = toolbox.evaluator.returns([best], seeds)[0][0]
     threshold = spec.reward_threshold

@@ -212,11 +212,13 @@ def paper_table(tasks=TASKS) -> str:
         if basil is not None:
             runs = basil["runs"]
             mid = median_run(runs)
+            worst = min(runs, key=lambda r: r["test_mean"])
             wall = statistics.median(r["wall_time"] for r in runs)
             cpu = statistics.median(r["cpu_time"] for r in runs)
             lines.append(
                 f"| {task} | **BASIL**, basil-gp defaults (median of {len(runs)} seeds) | "
-                f"{mean_std(mid['test_mean'], mid['test_std'])} | {mid['rules']} | "
+                f"{mean_std(mid['test_mean'], mid['test_std'])}; worst seed "
+                f"{signed(worst['test_mean'])} (seed {worst['seed']}) | {mid['rules']} | "
                 f"{mid['predicates']} | — | search {seconds(wall)} ({seconds(cpu)} CPU) | "
                 f"{claim['basil'][0]} in {claim['basil'][1]} s ({claim['basil'][2]}) |"
             )
@@ -459,9 +461,10 @@ def render() -> str:
         "",
         paper_table(),
         "",
-        "- **BASIL**: `basil evolve ENV --seed S` with basil-gp's defaults, S = 0..4; the row",
-        "  is the seed with the median held-out mean (its std, rules, predicates); the time is",
-        "  the median search time on one core (the final test excluded), wall and CPU.",
+        "- **BASIL**: `basil evolve ENV --seed S` with basil-gp's defaults, S = 0, 1, ...; the",
+        "  row is the seed with the median held-out mean (its std, rules, predicates) and the",
+        "  worst seed's mean; the time is the median search time on one core (the final test",
+        "  excluded), wall and CPU.",
         "- **The paper's printed policy**: the policy the paper prints for the task, in",
         "  [`paper/`](paper/), evaluated by basil-gp (`basil eval paper/ENV.basil --env ENV",
         "  --episodes 1000 --seed 1000000`); its claim is the return the paper's table gives",

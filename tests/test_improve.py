@@ -183,6 +183,30 @@ def test_basil_breeds_from_what_improve_returns():
     assert better.key() in bred[2] and better.key() not in bred[1]  # an elite from gen 2
 
 
+def test_basil_asks_for_edits_only_when_the_search_stalls():
+    """``improve_stall``: after every k generations without a better validation score
+    (here every generation after the first, with an unreachable target and a population
+    that cannot get better), the best elite gets edits, ``stall_rounds`` rounds."""
+    from basil_gp import algorithms
+
+    tb = make_toolbox("CartPole-v1", seed=0, stall_rounds=3)
+    asked = []
+
+    def fake_improve(policy, generation, rounds=1):
+        asked.append((generation, rounds))
+        return None
+
+    tb.register("improve", fake_improve)
+    stuck = [parse("if s[0] > 9.0 then 1 else 0") for _ in range(10)]
+    tb.register("mutate", lambda child: (child,))
+    tb.register("mate", lambda a, b: (a, b))
+    _, log = algorithms.basil(stuck, tb, tb.archive(), ngen=7, cxpb=0.5, mutpb=0.9,
+                              n_elites=3, verbose=False, target=1e9, improve_stall=2)
+    assert len(set(log.select("val"))) == 1  # no progress after generation 1
+    # stale is 1 after gen 2, 2 after gen 3, ...: edits in the generation after 2 and 4
+    assert asked == [(4, 3), (6, 3)]
+
+
 def test_evolve_applies_the_edits_and_reports_them(tmp_path):
     from basil_gp.runner import evolve
 
