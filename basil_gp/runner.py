@@ -227,10 +227,11 @@ def evolve(
     chosen = algorithms.select_final(archive, toolbox)
     edits_started, edits_cpu = time.perf_counter(), time.process_time()
     chosen, edits = _improve(chosen, toolbox, config, spec)
+    best = simplify(chosen, spec)  # the same action on every state, fewer predicates
+    best, best.validation = prune(best, toolbox, chosen.validation)
     search_time += time.perf_counter() - edits_started  # the edits are search, too
     search_cpu += time.process_time() - edits_cpu
-    best = simplify(chosen, spec)  # the same action on every state, fewer predicates
-    best.validation, best.mean_return = chosen.validation, chosen.mean_return
+    best.mean_return = chosen.mean_return  # of the search episodes, before any pruning
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
     best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
@@ -275,6 +276,60 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     if kept < chosen.validation - lam * chosen.complexity:
         return chosen, [{**r, "undone": r["accepted"]} for r in log]
     return improved, log
+
+
+def prune(policy: Policy, toolbox, validation: float) -> tuple[Policy, float]:
+    """``policy`` without the predicates it does not need on the validation episodes.
+
+    Greedy: of the policies one predicate smaller (a rule of one predicate goes whole),
+    the one with the highest validation mean replaces the policy if that mean is no
+    lower than the policy's own ``validation`` mean; repeated until none is. A rule
+    that tells apart no validation state, or a second predicate that never decides,
+    goes: CartPole-v1 searches that stop at their target on a policy of three
+    predicates end at two, still 500 on every test episode. A choice made on
+    validation episodes only; the one that is kept is returned with its mean.
+
+    Example:
+        >>> from basil_gp import make_toolbox, parse
+        >>> tb = make_toolbox("CartPole-v1", seed=0, validation_episodes=50)
+        >>> p = parse("if s[1] < -0.4 and s[2] < 0.2 then 1 elif s[2] > 0.02 then 1 else 0")
+        >>> smaller, mean = prune(p, tb, float(tb.validate([p])[0]))
+        >>> print(unparse(smaller), end="")
+        if s[1] < -0.4 then 1
+        elif s[2] > 0.02 then 1
+        else 0
+        >>> mean
+        500.0
+    """
+    current = policy
+    while current.complexity > 1:
+        candidates = [
+            _without(current, i, k)
+            for i, rule in enumerate(current)
+            for k in range(len(rule.predicates))
+            if len(rule.predicates) > 1 or len(current) > 1
+        ]
+        if not candidates:
+            break
+        means = toolbox.validate(candidates)
+        pick = int(np.argmax(means))  # the first of equals: deterministic
+        if means[pick] < validation:
+            break
+        current, validation = candidates[pick], float(means[pick])
+    return current, validation
+
+
+def _without(policy: Policy, i: int, k: int) -> Policy:
+    """``policy`` without predicate ``k`` of rule ``i`` (without the rule if it was the
+    rule's only one)."""
+    rules = list(policy)
+    rule = rules[i]
+    predicates = rule.predicates[:k] + rule.predicates[k + 1 :]
+    if predicates:
+        rules[i] = type(rule)(predicates, rule.action)
+    else:
+        del rules[i]
+    return Policy(rules, policy.fallback)
 
 
 def _default_patience(spec) -> int | None:

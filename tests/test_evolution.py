@@ -220,3 +220,15 @@ def test_short_cartpole_evolution_reaches_500_on_held_out_episodes():
     held_out = bg.evaluate([best], "CartPole-v1", seeds=test_seeds(1000))[0]
     assert held_out.mean() == 500.0, bg.unparse(best)
     assert best.complexity <= 3
+
+
+def test_prune_drops_only_what_validation_does_not_need():
+    from basil_gp.runner import prune
+
+    tb = bg.make_toolbox("CartPole-v1", seed=0, validation_episodes=50)
+    needed = bg.parse("if s[1] < -0.4 then 1 elif s[2] > 0.02 then 1 else 0")
+    mean = float(tb.validate([needed])[0])
+    assert prune(needed, tb, mean) == (needed, mean)  # every smaller policy falls short
+    padded = bg.parse("if s[1] < -0.4 and s[2] < 0.2 then 1 elif s[2] > 0.02 then 1 else 0")
+    smaller, kept = prune(padded, tb, float(tb.validate([padded])[0]))
+    assert smaller == needed and kept == mean
