@@ -48,6 +48,7 @@ def basil(
     improve_every: int | None = None,
     iterate_every: int | None = None,
     improve_stall: int | None = None,
+    restart: int | None = None,
 ):
     """Evolve ``population`` into the quality-diversity ``archive`` (Algorithm 1).
 
@@ -63,6 +64,8 @@ def basil(
                 Q[d(π*)] ← π*, and π* is bred from
             stop if the best elite's mean on the validation episodes reaches the
                 target, or has not improved for `patience` generations
+            restart: after every r generations without progress, P' ← N random
+                policies, and until progress the elites are the top K of P, not of Q
             P' ← copies of the elites
             while |P'| < N:
                 π1, π2 ← two elites drawn at random
@@ -107,6 +110,13 @@ def basil(
             joins the archive and is bred from: a way out of a basin the genetic
             algorithm does not leave (default: ``toolbox.config["improve_stall"]``
             where the toolbox has one, else off).
+        restart: after every this many generations in a row without a better
+            validation score, the next population is random, and until the score
+            improves the elites bred from are the fittest of the population itself
+            (its own search, away from the archive's basin; everything still enters
+            the archive, which keeps the best of all). Decided from the logbook alone,
+            so a resumed run restarts where the uninterrupted one does (default:
+            ``toolbox.config["restart"]`` where the toolbox has one, else off).
 
     Returns:
         ``(archive, logbook)``.
@@ -127,6 +137,8 @@ def basil(
     if improve_stall is None:
         improve_stall = getattr(toolbox, "config", {}).get("improve_stall", 0)
     stall_rounds = getattr(toolbox, "config", {}).get("stall_rounds", 2)
+    if restart is None:
+        restart = getattr(toolbox, "config", {}).get("restart", 0)
     clash = sorted(set(stats.fields) & set(LOG_FIELDS)) if stats else []
     if clash:
         raise ConfigError(
@@ -155,9 +167,6 @@ def basil(
             archive.update([better])
         if halloffame is not None:
             halloffame.update(archive)
-        elites = toolbox.select_elites(archive, n_elites)
-        if better is not None and all(e is not better for e in elites):
-            elites = [better, *elites[:-1]]  # bred from, even where its cell kept another
 
         # Early stop on validation episodes, never on the search episodes.
         best = archive.best
@@ -167,6 +176,12 @@ def basil(
             best_score, stale = score, 0
         else:
             stale += 1
+        if restart and stale > restart:  # a restarted search breeds from its own best
+            elites = population_elites(population, n_elites)
+        else:
+            elites = toolbox.select_elites(archive, n_elites)
+        if better is not None and all(e is not better for e in elites):
+            elites = [better, *elites[:-1]]  # bred from, even where its cell kept another
         record = stats.compile(archive) if stats else {}
         logbook.record(
             gen=gen,
@@ -186,7 +201,9 @@ def basil(
         done = (target is not None and val >= target) or (
             patience is not None and stale >= patience
         )
-        if not done:
+        if not done and restart and stale and stale % restart == 0:
+            population = toolbox.population(n=size)
+        elif not done:
             population = _breed(toolbox, elites, size, cxpb, mutpb)
         if on_generation is not None:
             on_generation(gen, population, archive, logbook)
@@ -210,6 +227,23 @@ def _breed(toolbox, elites, size: int, cxpb: float, mutpb: float):
         del child.fitness.values
         offspring.append(child)
     return offspring
+
+
+def population_elites(population, k: int) -> list:
+    """The ``k`` fittest of an evaluated population, behavioural twins counted once (as
+    :func:`~basil_gp.toolbox.select_elites` counts them in an archive)."""
+    ranked = sorted(population, key=lambda p: -p.fitness.values[0])
+    chosen, twins, seen = [], [], set()
+    for policy in ranked:
+        signature = getattr(policy, "signature", None)
+        if signature is not None and signature in seen:
+            twins.append(policy)
+            continue
+        seen.add(signature)
+        chosen.append(policy)
+        if len(chosen) == k:
+            return chosen
+    return chosen + twins[: k - len(chosen)]
 
 
 def _validation_mean(toolbox, policy, cache: dict) -> float:

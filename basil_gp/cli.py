@@ -289,6 +289,7 @@ _EVOLVE_KEYS = (
     "improve",
     "improve_every",
     "improve_stall",
+    "restart",
     "iterate_every",
     "test_episodes",
     "test_elites",
@@ -787,6 +788,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="after every K generations without progress on validation, rounds of "
         "advantage-guided edits of the best elite (0: none)",
+    )
+    p.add_argument(
+        "--restart",
+        type=int,
+        metavar="K",
+        help="after every K generations without progress on validation, start again from "
+        "random policies, the archive kept (0: none)",
     )
     p.add_argument(
         "--iterate-every",

@@ -51,6 +51,7 @@ class RunConfig:
     improve: int | None = None
     improve_every: int | None = None
     improve_stall: int | None = None
+    restart: int | None = None
     iterate_every: int | None = None
     test_episodes: int = 1000
     test_elites: int | None = None
@@ -122,6 +123,7 @@ class RunConfig:
             "horizon": self.horizon,
             "improve_every": self.improve_every,
             "improve_stall": self.improve_stall,
+            "restart": self.restart,
             "iterate_every": self.iterate_every,
         }
 
@@ -152,7 +154,8 @@ class RunConfig:
                 continue
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{key} must be a whole number >= 1, got {value!r}")
-        for key in ("improve", "improve_every", "improve_stall", "iterate_every", "horizon"):
+        for key in ("improve", "improve_every", "improve_stall", "restart", "iterate_every",
+                    "horizon"):
             value = getattr(self, key)
             if value is not None and (
                 isinstance(value, bool) or not isinstance(value, int) or value < 0

@@ -64,6 +64,7 @@ BASE_DEFAULTS = dict(
     improve_every=0,
     improve_stall=0,
     stall_rounds=2,
+    restart=0,
     iterate_every=0,
     branch_points=None,
     branch_hold=1,
@@ -169,6 +170,8 @@ def make_toolbox(
             advantage-guided edits (:mod:`basil_gp.improve`; 0 turns it off).
             ``improve_stall=k, stall_rounds=r``: after every ``k`` generations without
             progress on validation, the best elite gets up to ``r`` rounds of edits.
+            ``restart=k``: after every ``k`` generations without progress, the search
+            starts again from random policies (see :func:`~basil_gp.algorithms.basil`).
             ``iterate_every=k``: every ``k`` generations the best elite gets a round of
             policy iteration on action values (:func:`basil_gp.surrogate.iterate`).
             ``horizon=h``: the episodes that set fitness (``evaluate``,
@@ -286,6 +289,7 @@ def _check_config(cfg: dict) -> None:
     positive_int("improve_every", 0)
     positive_int("improve_stall", 0)
     positive_int("stall_rounds")
+    positive_int("restart", 0)
     positive_int("iterate_every", 0)
     positive_int("confirm", 0)
     positive_int("confirm_episodes")

@@ -232,3 +232,35 @@ def test_prune_drops_only_what_validation_does_not_need():
     padded = bg.parse("if s[1] < -0.4 and s[2] < 0.2 then 1 elif s[2] > 0.02 then 1 else 0")
     smaller, kept = prune(padded, tb, float(tb.validate([padded])[0]))
     assert smaller == needed and kept == mean
+
+
+def test_restart_breeds_a_random_population_from_its_own_elites():
+    """``restart=k``: after k generations without progress the next population is
+    random; until progress the elites come from the population, and all of it still
+    reaches the archive. The same seed gives the same run."""
+    from basil_gp import algorithms
+
+    def run():
+        tb = bg.make_toolbox("CartPole-v1", seed=3)
+        stuck = [bg.parse("if s[0] > 9.0 then 1 else 0") for _ in range(12)]
+        tb.register("mutate", lambda child: (child,))  # no progress without a restart
+        tb.register("mate", lambda a, b: (a, b))
+        populations = {}
+
+        def keep(gen, population, archive, logbook):
+            populations[gen] = [p.key() for p in population]
+
+        archive, log = algorithms.basil(stuck, tb, tb.archive(), ngen=6, cxpb=0.5, mutpb=0.9,
+                                        n_elites=3, verbose=False, target=1e9, restart=2,
+                                        on_generation=keep)
+        return archive, log, populations
+
+    archive, log, populations = run()
+    stuck_key = bg.parse("if s[0] > 9.0 then 1 else 0").key()
+    assert set(populations[2]) == {stuck_key}  # stale 1: bred from the archive
+    assert stuck_key not in populations[3]  # stale 2: a random population
+    assert len(set(populations[3])) > 6
+    assert log.select("val")[-1] > log.select("val")[0]  # the restart found better policies
+    again, log_again, _ = run()
+    assert [e.key() for e in again] == [e.key() for e in archive]
+    assert log_again.select("val") == log.select("val")
