@@ -255,7 +255,9 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
     return bool(reached or (patience is not None and stale >= patience))
 
 
-DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 50}
+# MountainCar-v0: twice its restart (toolbox.TASK_DEFAULTS), so a restarted search has as
+# long to climb as the first
+DEFAULT_PATIENCE = {"MountainCar-v0": 120, "Acrobot-v1": 50}
 # Rounds of advantage-guided edits of the final policy (basil_gp.improve), where they pay
 DEFAULT_IMPROVE = {"Acrobot-v1": 8}
 

@@ -24,8 +24,18 @@ from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 # Per-task defaults that make ``basil evolve ENV`` reach the benchmark targets; any of
 # them can be overridden by a keyword of make_toolbox.
 TASK_DEFAULTS: dict[str, dict] = {
-    "CartPole-v1": dict(max_rules=2, lam=1.0),
-    "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20),
+    # restart: a search that stalls one failure in 3,000 short of 500 (seed 7: 499.97
+    # after all 500 generations) starts again from random policies after 30 generations
+    # without progress; seeds 0-9 then all reach 500 (seed 7 in 49 generations), and the
+    # others stop at their target before any restart (bench/results/NOTES.md)
+    "CartPole-v1": dict(max_rules=2, lam=1.0, restart=30),
+    # restart (with a patience of 120, runner.DEFAULT_PATIENCE): 1 seed in 10 ended in a
+    # basin below -100 (seed 2, -103.47); restarting after 60 stalled generations every
+    # seed of 0-9 ends at -98.96 or -98.67, for about a fifth more time. A restart after
+    # 40 with a patience of 80 cut searches that would still have climbed (two seeds worse)
+    "MountainCar-v0": dict(
+        max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20, restart=60
+    ),
     # horizon: good policies' episodes average about 80 steps, failing children's run to
     # 500; cut at 200, a generation costs about a quarter less (README, Results)
     "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50, horizon=200),

@@ -1,9 +1,10 @@
 """BASIL on CartPole-v1, MountainCar-v0 and Acrobot-v1 with the defaults of
-``basil evolve ENV --seed S``, 5 seeds each, on one core.
+``basil evolve ENV --seed S``, 5 seeds each (``--seeds N``: 0 .. N − 1), on one core.
 
-Prints every seed's figures, then per task: the median search wall time, generations, the
-best policy's rules and predicates, its mean ± std over 1,000 held-out test episodes
-(seeds 1,000,000 + i), and the worst seed beside the median.
+Prints every seed's figures as it ends and a line per task with the median and the worst
+seed, then a table: per task the median search wall time, generations, the best policy's
+rules and predicates, its mean ± std over 1,000 held-out test episodes (seeds
+1,000,000 + i), and the worst seed beside the median.
 
     python bench/evolve.py [--seeds 5] [--tasks CartPole-v1 ...] [--set KEY=VALUE ...]
 
@@ -70,6 +71,15 @@ def run_task(task: str, seeds: int, **settings) -> list[dict]:
             f"gens {run['generations']:3d}  search {run['wall_time']:6.2f} s",
             flush=True,
         )
+    mid, worst = median_run(runs), min(runs, key=lambda r: r["test_mean"])
+    print(
+        f"  {task}: median {mid['test_mean']:.2f} (seed {mid['seed']}), worst "
+        f"{worst['test_mean']:.2f} (seed {worst['seed']}), at most "
+        f"{max(r['rules'] for r in runs)} rules and {max(r['predicates'] for r in runs)} "
+        f"predicates, search {statistics.median(r['wall_time'] for r in runs):.2f} s "
+        f"(median; {statistics.median(r['cpu_time'] for r in runs):.2f} s CPU)",
+        flush=True,
+    )
     return runs
 
 
