@@ -317,7 +317,8 @@ def prune(policy: Policy, toolbox, validation: float) -> tuple[Policy, float]:
         pick = int(np.argmax(means))  # the first of equals: deterministic
         if means[pick] < validation:
             break
-        current, validation = candidates[pick], float(means[pick])
+        # what the dropped predicate leaves for simplify goes too (no action changes)
+        current, validation = simplify(candidates[pick], toolbox.spec), float(means[pick])
     return current, validation
 
 

@@ -118,7 +118,7 @@ def run(
 ) -> dict:
     """One fixed-budget run of the BASIL loop; ``settings`` are RunConfig keys (``rules``,
     ``lam``, ...). Returns the reported policy's held-out figures as plain data."""
-    config = RunConfig(env=task, seed=seed, generations=generations, **settings)
+    config = RunConfig(env=task, seed=seed, generations=generations, **settings).with_defaults()
     config.check()
     spec = get_task(task)
     cpu = time.process_time()
