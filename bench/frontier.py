@@ -182,7 +182,7 @@ def study(task: str) -> tuple[dict, dict]:
     lam0, max_rules = defaults["lam"], defaults["max_rules"]
     budget = {
         "generations": gens,
-        "population": RunConfig().population,
+        "population": RunConfig(env=task).with_defaults().population,
         "episodes": defaults["episodes"],
     }
 
