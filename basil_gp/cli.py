@@ -105,7 +105,7 @@ def run_simplify(args: argparse.Namespace) -> int:
         _check_seed(args.seed)
         policy, report = prune_unused(policy, args.env, episodes=args.episodes, seed=args.seed)
         print(report.format(), file=sys.stderr)
-    print(unparse(simplify(policy), task=args.env, names=args.names), end="")
+    print(unparse(simplify(policy, args.env), task=args.env, names=args.names), end="")
     return 0
 
 
@@ -289,6 +289,8 @@ _EVOLVE_KEYS = (
     "horizon",
     "improve",
     "improve_every",
+    "improve_stall",
+    "restart",
     "iterate_every",
     "test_episodes",
     "test_elites",
@@ -779,6 +781,21 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         metavar="K",
         help="every K generations, advantage-guided edits of the best elite (0: none, the default)",
+    )
+    p.add_argument(
+        "--improve-stall",
+        dest="improve_stall",
+        type=int,
+        metavar="K",
+        help="after every K generations without progress on validation, rounds of "
+        "advantage-guided edits of the best elite (0: none)",
+    )
+    p.add_argument(
+        "--restart",
+        type=int,
+        metavar="K",
+        help="after every K generations without progress on validation, start again from "
+        "random policies, the archive kept (0: none)",
     )
     p.add_argument(
         "--iterate-every",

@@ -172,8 +172,8 @@ def evolve(
     started, cpu_started = time.perf_counter(), time.process_time()
     latest: dict = {}
 
-    def snapshot(gen, population, archive, logbook, finished=False) -> dict:
-        return checkpoint.snapshot(
+    def snapshot(gen, population, archive, logbook, finished=False) -> checkpoint.Frozen:
+        return checkpoint.freeze(
             config=config.to_dict(),
             generation=gen,
             population=population,
@@ -186,11 +186,12 @@ def evolve(
         )
 
     def on_generation(gen, population, archive, logbook):
-        # Taken now, as plain data: the next generation evaluates this population in place.
+        # Captured now (written out only when a checkpoint is due): the next generation
+        # evaluates this population in place.
         latest["state"] = snapshot(gen, population, archive, logbook)
         latest["population"] = population
         if gen % config.checkpoint_every == 0:
-            write_checkpoint(out, latest["state"])
+            write_checkpoint(out, latest["state"].data())
         if progress is not None:
             progress(gen, logbook[-1], archive)
 
@@ -213,14 +214,14 @@ def evolve(
             )
         except KeyboardInterrupt:
             if "state" in latest:  # the last complete generation
-                write_checkpoint(out, latest["state"])
+                write_checkpoint(out, latest["state"].data())
             raise
     search_time = toolbox_elapsed + time.perf_counter() - started
     search_cpu = toolbox_cpu + time.process_time() - cpu_started
     generations = logbook[-1]["gen"] if logbook else 0
     if not finished:  # a finished run's checkpoint stays as it is
         final = snapshot(generations, latest.get("population", population), archive, logbook,
-                         True)
+                         True).data()
         final.update(elapsed=search_time, cpu=search_cpu,
                      stopped=_stopped(logbook, toolbox, config, patience))
         write_checkpoint(out, final)
@@ -228,10 +229,11 @@ def evolve(
     chosen = algorithms.select_final(archive, toolbox)
     edits_started, edits_cpu = time.perf_counter(), time.process_time()
     chosen, edits = _improve(chosen, toolbox, config, spec)
+    best = simplify(chosen, spec)  # the same action on every state, fewer predicates
+    best, best.validation = prune(best, toolbox, chosen.validation)
     search_time += time.perf_counter() - edits_started  # the edits are search, too
     search_cpu += time.process_time() - edits_cpu
-    best = simplify(chosen)  # the same action on every state, fewer predicates
-    best.validation, best.mean_return = chosen.validation, chosen.mean_return
+    best.mean_return = chosen.mean_return  # of the search episodes, before any pruning
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
     best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
@@ -255,7 +257,9 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
     return bool(reached or (patience is not None and stale >= patience))
 
 
-DEFAULT_PATIENCE = {"MountainCar-v0": 80, "Acrobot-v1": 50}
+# MountainCar-v0: twice its restart (toolbox.TASK_DEFAULTS), so a restarted search has as
+# long to climb as the first
+DEFAULT_PATIENCE = {"MountainCar-v0": 120, "Acrobot-v1": 50}
 # Rounds of advantage-guided edits of the final policy (basil_gp.improve), where they pay
 DEFAULT_IMPROVE = {"Acrobot-v1": 8}
 
@@ -267,7 +271,7 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     rounds = config.improve if config.improve is not None else DEFAULT_IMPROVE.get(spec.id, 0)
     if not rounds:
         return chosen, []
-    improved, log = improve(simplify(chosen), toolbox, rounds)  # dead rules freed first
+    improved, log = improve(simplify(chosen, spec), toolbox, rounds)  # dead rules freed first
     if not any(r["accepted"] for r in log):
         return chosen, log
     improved.validation = float(toolbox.validate([improved])[0])
@@ -276,6 +280,61 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     if kept < chosen.validation - lam * chosen.complexity:
         return chosen, [{**r, "undone": r["accepted"]} for r in log]
     return improved, log
+
+
+def prune(policy: Policy, toolbox, validation: float) -> tuple[Policy, float]:
+    """``policy`` without the predicates it does not need on the validation episodes.
+
+    Greedy: of the policies one predicate smaller (a rule of one predicate goes whole),
+    the one with the highest validation mean replaces the policy if that mean is no
+    lower than the policy's own ``validation`` mean; repeated until none is. A rule
+    that tells apart no validation state, or a second predicate that never decides,
+    goes: CartPole-v1 searches that stop at their target on a policy of three
+    predicates end at two, still 500 on every test episode. A choice made on
+    validation episodes only; the one that is kept is returned with its mean.
+
+    Example:
+        >>> from basil_gp import make_toolbox, parse
+        >>> tb = make_toolbox("CartPole-v1", seed=0, validation_episodes=50)
+        >>> p = parse("if s[1] < -0.4 and s[2] < 0.2 then 1 elif s[2] > 0.02 then 1 else 0")
+        >>> smaller, mean = prune(p, tb, float(tb.validate([p])[0]))
+        >>> print(unparse(smaller), end="")
+        if s[1] < -0.4 then 1
+        elif s[2] > 0.02 then 1
+        else 0
+        >>> mean
+        500.0
+    """
+    current = policy
+    while current.complexity > 1:
+        candidates = [
+            _without(current, i, k)
+            for i, rule in enumerate(current)
+            for k in range(len(rule.predicates))
+            if len(rule.predicates) > 1 or len(current) > 1
+        ]
+        if not candidates:
+            break
+        means = toolbox.validate(candidates)
+        pick = int(np.argmax(means))  # the first of equals: deterministic
+        if means[pick] < validation:
+            break
+        # what the dropped predicate leaves for simplify goes too (no action changes)
+        current, validation = simplify(candidates[pick], toolbox.spec), float(means[pick])
+    return current, validation
+
+
+def _without(policy: Policy, i: int, k: int) -> Policy:
+    """``policy`` without predicate ``k`` of rule ``i`` (without the rule if it was the
+    rule's only one)."""
+    rules = list(policy)
+    rule = rules[i]
+    predicates = rule.predicates[:k] + rule.predicates[k + 1 :]
+    if predicates:
+        rules[i] = type(rule)(predicates, rule.action)
+    else:
+        del rules[i]
+    return Policy(rules, policy.fallback)
 
 
 def _default_patience(spec) -> int | None:

@@ -24,8 +24,18 @@ from .tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
 # Per-task defaults that make ``basil evolve ENV`` reach the benchmark targets; any of
 # them can be overridden by a keyword of make_toolbox.
 TASK_DEFAULTS: dict[str, dict] = {
-    "CartPole-v1": dict(max_rules=2, lam=1.0),
-    "MountainCar-v0": dict(max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20),
+    # restart: a search that stalls one failure in 3,000 short of 500 (seed 7: 499.97
+    # after all 500 generations) starts again from random policies after 30 generations
+    # without progress; seeds 0-9 then all reach 500 (seed 7 in 49 generations), and the
+    # others stop at their target before any restart (bench/results/NOTES.md)
+    "CartPole-v1": dict(max_rules=2, lam=1.0, restart=30),
+    # restart (with a patience of 120, runner.DEFAULT_PATIENCE): 1 seed in 10 ended in a
+    # basin below -100 (seed 2, -103.47); restarting after 60 stalled generations every
+    # seed of 0-9 ends at -98.96 or -98.67, for about a fifth more time. A restart after
+    # 40 with a patience of 80 cut searches that would still have climbed (two seeds worse)
+    "MountainCar-v0": dict(
+        max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20, restart=60
+    ),
     # horizon: good policies' episodes average about 80 steps, failing children's run to
     # 500; cut at 200, a generation costs about a quarter less (README, Results)
     "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50, horizon=200),
@@ -62,6 +72,9 @@ BASE_DEFAULTS = dict(
     max_batch=None,
     target=None,
     improve_every=0,
+    improve_stall=0,
+    stall_rounds=2,
+    restart=0,
     iterate_every=0,
     branch_points=None,
     branch_hold=1,
@@ -165,6 +178,10 @@ def make_toolbox(
             before they meet the archive (for noisy tasks; 0 turns it off).
             ``improve_every=k``: every ``k`` generations the best elite gets a round of
             advantage-guided edits (:mod:`basil_gp.improve`; 0 turns it off).
+            ``improve_stall=k, stall_rounds=r``: after every ``k`` generations without
+            progress on validation, the best elite gets up to ``r`` rounds of edits.
+            ``restart=k``: after every ``k`` generations without progress, the search
+            starts again from random policies (see :func:`~basil_gp.algorithms.basil`).
             ``iterate_every=k``: every ``k`` generations the best elite gets a round of
             policy iteration on action values (:func:`basil_gp.surrogate.iterate`).
             ``horizon=h``: the episodes that set fitness (``evaluate``,
@@ -280,6 +297,9 @@ def _check_config(cfg: dict) -> None:
     positive_int("chunk_size", 0)
     positive_int("jobs")
     positive_int("improve_every", 0)
+    positive_int("improve_stall", 0)
+    positive_int("stall_rounds")
+    positive_int("restart", 0)
     positive_int("iterate_every", 0)
     positive_int("confirm", 0)
     positive_int("confirm_episodes")

@@ -118,7 +118,7 @@ def run(
 ) -> dict:
     """One fixed-budget run of the BASIL loop; ``settings`` are RunConfig keys (``rules``,
     ``lam``, ...). Returns the reported policy's held-out figures as plain data."""
-    config = RunConfig(env=task, seed=seed, generations=generations, **settings)
+    config = RunConfig(env=task, seed=seed, generations=generations, **settings).with_defaults()
     config.check()
     spec = get_task(task)
     cpu = time.process_time()
@@ -138,7 +138,7 @@ def run(
         patience=None,
     )
     chosen = algorithms.select_final(container, toolbox)
-    best = simplify(chosen)
+    best = simplify(chosen, spec)  # finite observations: failed rules imply their complement
     seeds = test_seeds(1000)
     returns = toolbox.evaluator.returns([best], seeds)[0][0]
     threshold = spec.reward_threshold
@@ -182,7 +182,7 @@ def study(task: str) -> tuple[dict, dict]:
     lam0, max_rules = defaults["lam"], defaults["max_rules"]
     budget = {
         "generations": gens,
-        "population": RunConfig().population,
+        "population": RunConfig(env=task).with_defaults().population,
         "episodes": defaults["episodes"],
     }
 
