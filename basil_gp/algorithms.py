@@ -24,6 +24,7 @@ from deap import tools
 
 from .archive import MapElites
 from .errors import ConfigError
+from .evaluation import distinct_fittest
 
 LOG_FIELDS = ("gen", "nevals", "archive", "best", "mean", "return", "rules", "predicates", "val")
 
@@ -233,18 +234,7 @@ def _breed(toolbox, elites, size: int, cxpb: float, mutpb: float):
 def population_elites(population, k: int) -> list:
     """The ``k`` fittest of an evaluated population, behavioural twins counted once (as
     :func:`~basil_gp.toolbox.select_elites` counts them in an archive)."""
-    ranked = sorted(population, key=lambda p: -p.fitness.values[0])
-    chosen, twins, seen = [], [], set()
-    for policy in ranked:
-        signature = getattr(policy, "signature", None)
-        if signature is not None and signature in seen:
-            twins.append(policy)
-            continue
-        seen.add(signature)
-        chosen.append(policy)
-        if len(chosen) == k:
-            return chosen
-    return chosen + twins[: k - len(chosen)]
+    return distinct_fittest(sorted(population, key=lambda p: -p.fitness.values[0]), k)
 
 
 def _validation_mean(toolbox, policy, cache: dict) -> float:

@@ -133,6 +133,32 @@ def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
     return details.returns, (details.state_mean * weights).sum(axis=1) / visited
 
 
+def distinct_fittest(ranked: Sequence[Policy], k: int) -> list[Policy]:
+    """The first ``k`` of ``ranked`` (fittest first), behavioural twins (the same
+    :func:`episode_signature`) counted once: the later twins only fill the places that
+    distinct behaviours leave empty.
+
+    Example:
+        >>> class P:
+        ...     def __init__(self, signature): self.signature = signature
+        >>> [p.signature for p in distinct_fittest([P("a"), P("a"), P("b")], 2)]
+        ['a', 'b']
+    """
+    chosen: list[Policy] = []
+    twins: list[Policy] = []
+    seen: set = set()
+    for policy in ranked:
+        signature = getattr(policy, "signature", None)
+        if signature is not None and signature in seen:
+            twins.append(policy)
+            continue
+        seen.add(signature)
+        chosen.append(policy)
+        if len(chosen) == k:
+            return chosen
+    return chosen + twins[: k - len(chosen)]
+
+
 def episode_signature(seeds, returns, mean_state) -> str:
     """A digest of what a policy did on some episodes: their seeds, its returns and its
     mean visited state. Two policies that take the same action in every state they visit

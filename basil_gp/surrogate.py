@@ -300,6 +300,10 @@ def split(data: BranchValues, part: int, parts: int = 2) -> BranchValues:
 
 
 TRUST = (0.02, 0.05, 0.1)  # shares of the recorded states a proposal may act otherwise on
+# ...for one-rule insertions, wider: on LunarLander-v3 the rule that turns a hovering
+# policy into one that lands half its episodes (bench/lunarlander_components.py, B2 on
+# B1+A: -5.55 to 100.67) acts otherwise on 14 % of the recorded states
+INSERT_TRUST = (0.05, 0.1, 0.2, 0.3)
 
 
 def iterate(
@@ -310,6 +314,7 @@ def iterate(
     episodes: int = 16,
     race: int = 40,
     trust: Sequence[float] = TRUST,
+    insert_trust: Sequence[float] = INSERT_TRUST,
     proposals: int = 4,
     significance: float = 1.5,
 ):
@@ -320,7 +325,8 @@ def iterate(
     toolbox's ``branch_points`` and ``branch_hold``); on half of them, run
     :func:`surrogate_search` once for each trust radius in ``trust`` (the most a
     proposal may change of the recorded decisions: a first-order estimate holds only
-    near ``policy``); rank the proposals by their surrogate fitness on the other half
+    near ``policy``), and :func:`insertions` with the radii ``insert_trust``; rank the
+    proposals by their surrogate fitness on the other half
     (free of the search's own noise); race the ``proposals`` best that gain there
     against ``policy`` on ``race`` fresh episodes, paired, and the leader on ``race``
     more. The leader replaces ``policy`` only if its paired gain in fitness, less
@@ -345,7 +351,7 @@ def iterate(
     for radius in trust:
         for p in surrogate_search(policy, Surrogate(fit, policy, lam, radius), toolbox):
             found.setdefault(held_out.actions(p).tobytes(), p)
-    for p in insertions(policy, Surrogate(fit, policy, lam), toolbox.space, trust=trust):
+    for p in insertions(policy, Surrogate(fit, policy, lam), toolbox.space, trust=insert_trust):
         found.setdefault(held_out.actions(p).tobytes(), p)
     ranked = sorted(found.values(), key=held_out.fitness, reverse=True)
     pool = [p for p in ranked if held_out.fitness(p) > 0][:proposals]

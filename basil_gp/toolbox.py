@@ -13,7 +13,13 @@ from .archive import MapElites
 from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
 from .engine.evaluate import BACKENDS
 from .errors import ConfigError
-from .evaluation import Evaluator, confirm_seeds, search_seeds, validation_seeds
+from .evaluation import (
+    Evaluator,
+    confirm_seeds,
+    distinct_fittest,
+    search_seeds,
+    validation_seeds,
+)
 from .improve import improve
 from .language import parse
 from .operators import DEFAULT_WEIGHTS, MUTATIONS, SearchSpace, crossover, mutate, random_policy
@@ -440,17 +446,7 @@ def select_elites(archive: MapElites, k: int) -> list[Policy]:
         >>> [p.complexity for p in select_elites(archive, 3)]
         [1, 3, 2]
     """
-    chosen, twins, seen = [], [], set()
-    for elite in archive.top(len(archive)):
-        signature = getattr(elite, "signature", None)
-        if signature is not None and signature in seen:
-            twins.append(elite)
-            continue
-        seen.add(signature)
-        chosen.append(elite)
-        if len(chosen) == k:
-            return chosen
-    return chosen + twins[: k - len(chosen)]
+    return distinct_fittest(archive.top(len(archive)), k)
 
 
 def _seed_population(

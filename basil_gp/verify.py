@@ -367,7 +367,8 @@ def _finite_lints(policy: Policy, found: list[Lint]) -> list[Lint]:
                             "never fires: the earlier rules fire on every state where it "
                             "holds"))
             continue
-        implied, keep = [], []
+        implied: list[tuple[int, Predicate]] = []
+        keep: list[Predicate] = []
         for j, (k, pred) in enumerate(kept):
             others = keep + preds[j + 1 :]
             if _within(_restrict(reach, others), pred):
