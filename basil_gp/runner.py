@@ -285,9 +285,10 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
 def prune(policy: Policy, toolbox, validation: float) -> tuple[Policy, float]:
     """``policy`` without the predicates it does not need on the validation episodes.
 
-    Greedy: of the policies one predicate smaller (a rule of one predicate goes whole),
-    the one with the highest validation mean replaces the policy if that mean is no
-    lower than the policy's own ``validation`` mean; repeated until none is. A rule
+    One pass over the predicates, in order: each in turn goes (a rule of one predicate
+    goes whole) if the policy without it has a validation mean no lower than the
+    policy's own ``validation`` mean, so the pass costs one validation per predicate
+    (on LunarLander-v3, 200 episodes each), not one per candidate and removal. A rule
     that tells apart no validation state, or a second predicate that never decides,
     goes: CartPole-v1 searches that stop at their target on a policy of three
     predicates end at two, still 500 on every test episode. A choice made on
@@ -305,23 +306,29 @@ def prune(policy: Policy, toolbox, validation: float) -> tuple[Policy, float]:
         >>> mean
         500.0
     """
-    current = policy
-    while current.complexity > 1:
-        candidates = [
-            _without(current, i, k)
-            for i, rule in enumerate(current)
-            for k in range(len(rule.predicates))
-            if len(rule.predicates) > 1 or len(current) > 1
-        ]
-        if not candidates:
-            break
-        means = toolbox.validate(candidates)
-        pick = int(np.argmax(means))  # the first of equals: deterministic
-        if means[pick] < validation:
-            break
-        # what the dropped predicate leaves for simplify goes too (no action changes)
-        current, validation = simplify(candidates[pick], toolbox.spec), float(means[pick])
+    current, position = policy, 0  # position: of the predicate, counted over all rules
+    while position < current.complexity and current.complexity > 1:
+        i, k = _locate(current, position)
+        if len(current) == 1 and len(current[i].predicates) == 1:
+            break  # the last predicate of the last rule stays
+        candidate = _without(current, i, k)
+        mean = float(toolbox.validate([candidate])[0])
+        if mean >= validation:
+            # what the dropped predicate leaves for simplify goes too (no action
+            # changes); the next predicate has moved into this position
+            current, validation = simplify(candidate, toolbox.spec), mean
+        else:
+            position += 1
     return current, validation
+
+
+def _locate(policy: Policy, position: int) -> tuple[int, int]:
+    """``(rule, predicate)`` of the predicate at ``position``, counted over all rules."""
+    for i, rule in enumerate(policy):
+        if position < len(rule.predicates):
+            return i, position
+        position -= len(rule.predicates)
+    raise IndexError(position)
 
 
 def _without(policy: Policy, i: int, k: int) -> Policy:

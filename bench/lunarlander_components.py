@@ -7,7 +7,10 @@ and falling, fire it), spin damping (R), keeping level against the drift (A) and
 correcting the drift (D). Each combination listed is evaluated (in the groups' order,
 fallback `noop`) on the held-out test episodes (reset seeds 1,000,000 + i), so the
 steps a search must take from one to the next can be read off: how much a single
-group, often a single rule, adds.
+group, often a single rule, adds. Last, how policy iteration's surrogate sees the step
+from B1+A to B1+B2+A (one rule): the share of the recorded decisions it changes and its
+predicted gain, from branch values of B1+A on 16 episodes with the defaults (actions
+held 15 steps, counted 60 steps after) and with whole-episode values.
 
     python bench/lunarlander_components.py [--episodes 1000] [--workers 2]
 """
@@ -22,7 +25,9 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import machine  # noqa: E402
 
 import basil_gp as bg  # noqa: E402
+from basil_gp.engine import branch_values  # noqa: E402
 from basil_gp.parallel import ProcessPoolMap  # noqa: E402
+from basil_gp.surrogate import Surrogate  # noqa: E402
 
 TASK = "LunarLander-v3"
 GROUPS = {
@@ -55,11 +60,18 @@ def main(argv=None) -> int:
     with ProcessPoolMap(args.workers) as pool:
         evaluator = bg.evaluation.Evaluator(TASK, lam=0.0, chunk_size=1)
         returns, _ = evaluator.returns(policies, seeds, map=pool)
-    print(f"| groups | rules | held-out test ({args.episodes} episodes) | ≥ 200 |")
-    print("|---|---|---|---|")
-    for combination, policy, r in zip(COMBINATIONS, policies, returns):
-        print(f"| {combination} | {len(policy)} | {r.mean():.2f} ± {r.std():.2f} | "
-              f"{(r >= 200).mean():.0%} |")
+        print(f"| groups | rules | held-out test ({args.episodes} episodes) | ≥ 200 |")
+        print("|---|---|---|---|")
+        for combination, policy, r in zip(COMBINATIONS, policies, returns):
+            print(f"| {combination} | {len(policy)} | {r.mean():.2f} ± {r.std():.2f} | "
+                  f"{(r >= 200).mean():.0%} |", flush=True)
+        before, after = (bg.parse(policy_text(c), task=TASK) for c in ("B1+A", "B1+B2+A"))
+        for name, horizon in (("60-step values", {"horizon": 60}), ("whole episodes", {})):
+            data = branch_values(before, TASK, range(1000, 1016), max_points=24, hold=15,
+                                 map=pool, **horizon)
+            s = Surrogate(data, before, lam=0.0)
+            print(f"B1+A -> B1+B2+A, {name}: changes {s.changed(after):.1%} of the recorded "
+                  f"decisions, predicted gain {s.gain(after):+.1f}")
     return 0
 
 
