@@ -216,13 +216,13 @@ def insertions(
             if pairs:
                 gain2 = (m * value) @ m.T - 2 * surrogate.lam
                 share2 = ((m * changes) @ m.T) / n
-                keep = upper & (gain2 > 0)
-                best = np.argsort(-np.where(keep, gain2, -np.inf), axis=None)[: 4 * k]
-                for flat in best:
-                    i, j = divmod(int(flat), len(preds))  # type: ignore[assignment]
-                    if keep[i, j]:
-                        found.append((gain2[i, j], share2[i, j], position,
-                                      (preds[i], preds[j]), action))
+                for radius in trust:  # the best pairs within each radius
+                    keep = upper & (gain2 > 0) & (share2 <= radius)
+                    best = np.argsort(-np.where(keep, gain2, -np.inf), axis=None)[: 2 * k]
+                    for a, b in zip(*np.unravel_index(best, gain2.shape)):
+                        if keep[a, b]:
+                            found.append((gain2[a, b], share2[a, b], position,
+                                          (preds[a], preds[b]), action))
         if position < len(policy):
             open_ = open_ & ~_fires(policy[position], surrogate)
     found.sort(key=lambda item: -item[0])
