@@ -30,6 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from .engine import BranchValues
+from .improve import _fires, _holds
 from .policy import OPS, Policy, Predicate, Rule
 
 
@@ -224,7 +225,7 @@ def insertions(
                             found.append((gain2[a, b], share2[a, b], position,
                                           (preds[a], preds[b]), action))
         if position < len(policy):
-            open_ = open_ & ~_fires(policy[position], surrogate)
+            open_ = open_ & ~_fires(policy[position], obs)
     found.sort(key=lambda item: -item[0])
     out, seen = [], {surrogate.own.tobytes()}
     for radius in trust:
@@ -259,18 +260,6 @@ def _predicate_masks(space, obs: np.ndarray) -> tuple[list[Predicate], np.ndarra
                     preds.append(pred)
                     masks.append(mask)
     return preds, np.array(masks).reshape(len(masks), len(obs))
-
-
-def _holds(pred: Predicate, obs: np.ndarray) -> np.ndarray:
-    column = obs[:, pred.dim]
-    return column > pred.threshold if pred.op == ">" else column < pred.threshold
-
-
-def _fires(rule: Rule, surrogate: Surrogate) -> np.ndarray:
-    fires = np.ones(len(surrogate.obs), dtype=bool)
-    for pred in rule.predicates:
-        fires &= surrogate._mask(pred)
-    return fires
 
 
 def split(data: BranchValues, part: int, parts: int = 2) -> BranchValues:
