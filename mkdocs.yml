@@ -107,6 +107,7 @@ nav:
       - Search: api/search.md
       - Improvement: api/improve.md
       - Inspecting policies: api/inspect.md
+      - Runs: api/run.md
       - Running at scale: api/parallel.md
       - Errors: api/errors.md
   - Changelog: changelog.md

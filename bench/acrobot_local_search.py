@@ -30,10 +30,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import machine  # noqa: E402
 
 from basil_gp import evaluate, parse, unparse  # noqa: E402
-from basil_gp.evaluation import test_seeds, validation_seeds  # noqa: E402
-from basil_gp.policy import Policy, Predicate, Rule  # noqa: E402
-from basil_gp.tasks import get_task, threshold_sets  # noqa: E402
-from basil_gp.toolbox import task_defaults  # noqa: E402
+from basil_gp.base.tasks import get_task, threshold_sets  # noqa: E402
+from basil_gp.language.policy import Policy, Predicate, Rule  # noqa: E402
+from basil_gp.search.evaluator import test_seeds, validation_seeds  # noqa: E402
+from basil_gp.search.toolbox import task_defaults  # noqa: E402
 
 TASK = "Acrobot-v1"
 START = Path(__file__).resolve().parent / "acrobot_dead_zone.basil"

@@ -1,4 +1,4 @@
-"""Full equivalence check: ``basil_gp.engine.evaluate`` against Gymnasium's step loop.
+"""Full equivalence check: ``basil_gp.engine.rollouts`` against Gymnasium's step loop.
 
 For each native task, 1,000 episodes of random rule policies and 1,000 of hand-written
 ones, on both backends (the Numba-compiled kernels and the NumPy array kernels); every

@@ -32,8 +32,8 @@ import machine  # noqa: E402
 from report import median_run  # noqa: E402
 
 from basil_gp import unparse  # noqa: E402
-from basil_gp.config import RunConfig  # noqa: E402
-from basil_gp.runner import evolve  # noqa: E402
+from basil_gp.app.config import RunConfig  # noqa: E402
+from basil_gp.app.run import evolve  # noqa: E402
 
 TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 

@@ -8,9 +8,9 @@ For each task, on a fixed budget (no early stop, so every run costs the same):
   in the archive's place (the K fittest distinct policies ever seen), same budget, same
   seeds: does the archive help, and by how much?
 
-Every run is :func:`basil_gp.algorithms.basil` on :func:`basil_gp.make_toolbox`'s
+Every run is :func:`basil_gp.search.algorithms.basil` on :func:`basil_gp.make_toolbox`'s
 toolbox; the reported policy is chosen as ``basil evolve`` chooses it
-(:func:`~basil_gp.algorithms.select_final` on validation episodes, then ``simplify``) and
+(:func:`~basil_gp.search.algorithms.select_final` on validation episodes, then ``simplify``) and
 scored on the 1,000 held-out test episodes. Results are cached in
 ``bench/results/frontier-TASK.json`` and ``ablation-TASK.json``; the plots are
 ``bench/frontier-TASK.png``; ``bench/RESULTS.md`` is rendered from the caches.
@@ -40,10 +40,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import report  # noqa: E402
 
 from basil_gp import algorithms, make_toolbox, simplify, unparse  # noqa: E402
-from basil_gp.archive import ArchiveStats  # noqa: E402
-from basil_gp.config import RunConfig  # noqa: E402
-from basil_gp.evaluation import test_seeds  # noqa: E402
-from basil_gp.tasks import get_task  # noqa: E402
+from basil_gp.app.config import RunConfig  # noqa: E402
+from basil_gp.base.tasks import get_task  # noqa: E402
+from basil_gp.search.archive import ArchiveStats  # noqa: E402
+from basil_gp.search.evaluator import test_seeds  # noqa: E402
 
 TASKS = report.TASKS
 RULE_COUNTS = (1, 2, 3, 4, 5, 6)
@@ -62,7 +62,7 @@ class ElitistPopulation:
     fittest distinct policies it has been offered (truncation selection over old elites
     and the new population, a (μ + λ) scheme), with no descriptor and no cells.
 
-    It answers what :func:`basil_gp.algorithms.basil` and ``select_final`` ask of an
+    It answers what :func:`basil_gp.search.algorithms.basil` and ``select_final`` ask of an
     archive (``update``, ``best``, ``top``, ``len``, ``stats``), so the loop is the same.
     A policy offered again after re-evaluation replaces its old entry, as in the archive.
     """

@@ -93,7 +93,7 @@ def make_work_map(args):
     if args.dask:
         from distributed import Client, LocalCluster
 
-        from basil_gp.parallel import DaskMap
+        from basil_gp.engine.parallel import DaskMap
 
         cluster = LocalCluster(
             n_workers=args.workers, threads_per_worker=1, processes=True,
@@ -102,7 +102,7 @@ def make_work_map(args):
         client = Client(cluster)
         client.wait_for_workers(args.workers)  # chunk sizes follow the workers at start
         return DaskMap(client), lambda: (client.close(), cluster.close())
-    from basil_gp.parallel import ProcessPoolMap
+    from basil_gp.engine.parallel import ProcessPoolMap
 
     pool = ProcessPoolMap(args.workers)
     return pool, pool.close
@@ -122,11 +122,11 @@ def progress_line(gen, record, archive, started, cpu: dict) -> None:
 def main(argv=None) -> int:
     args = parse_args(argv)
     from basil_gp import evaluate, parse, unparse
-    from basil_gp.config import RunConfig, load_toml
-    from basil_gp.evaluation import test_seeds
-    from basil_gp.runner import evolve
-    from basil_gp.tasks import get_task
-    from basil_gp.toolbox import task_defaults
+    from basil_gp.app.config import RunConfig, load_toml
+    from basil_gp.app.run import evolve
+    from basil_gp.base.tasks import get_task
+    from basil_gp.search.evaluator import test_seeds
+    from basil_gp.search.toolbox import task_defaults
 
     spec = get_task(TASK)  # fails here, with the extra to install, without Box2D
     settings = load_toml(SETTINGS)
@@ -203,7 +203,7 @@ def main(argv=None) -> int:
     if args.out is not None:
         print(f"run directory   {out}/")
     if args.gif is not None:
-        from basil_gp.render import render_gif
+        from basil_gp.app.render import render_gif
 
         seeds = test_seeds(n_test)
         landed = [int(s) for s, r in zip(seeds, result.test_returns) if r >= 200]

@@ -26,8 +26,9 @@ import machine  # noqa: E402
 
 import basil_gp as bg  # noqa: E402
 from basil_gp.engine import branch_values  # noqa: E402
-from basil_gp.parallel import ProcessPoolMap  # noqa: E402
-from basil_gp.surrogate import Surrogate  # noqa: E402
+from basil_gp.engine.parallel import ProcessPoolMap  # noqa: E402
+from basil_gp.search.evaluator import Evaluator  # noqa: E402
+from basil_gp.search.surrogate import Surrogate  # noqa: E402
 
 TASK = "LunarLander-v3"
 GROUPS = {
@@ -56,9 +57,9 @@ def main(argv=None) -> int:
     print(f"command: {machine.command()}")
     print(f"machine: {machine.describe()}")
     policies = [bg.parse(policy_text(c), task=TASK) for c in COMBINATIONS]
-    seeds = bg.evaluation.test_seeds(args.episodes)
+    seeds = bg.test_seeds(args.episodes)
     with ProcessPoolMap(args.workers) as pool:
-        evaluator = bg.evaluation.Evaluator(TASK, lam=0.0, chunk_size=1)
+        evaluator = Evaluator(TASK, lam=0.0, chunk_size=1)
         returns, _ = evaluator.returns(policies, seeds, map=pool)
         print(f"| groups | rules | held-out test ({args.episodes} episodes) | ≥ 200 |")
         print("|---|---|---|---|")

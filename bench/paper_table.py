@@ -33,7 +33,7 @@ import evolve  # noqa: E402
 import report  # noqa: E402
 
 import basil_gp as bg  # noqa: E402
-from basil_gp.evaluation import test_seeds  # noqa: E402
+from basil_gp.search.evaluator import test_seeds  # noqa: E402
 
 TASKS = evolve.TASKS
 PAPER_DIR = Path(__file__).resolve().parent / "paper"

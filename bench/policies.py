@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from basil_gp.policy import Policy, Predicate, Rule
-from basil_gp.tasks import get_task, threshold_sets
+from basil_gp.base.tasks import get_task, threshold_sets
+from basil_gp.language.policy import Policy, Predicate, Rule
 
 
 def random_policy(task: str, rng: np.random.Generator, *, max_rules=5, max_preds=3) -> Policy:

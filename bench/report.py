@@ -20,7 +20,7 @@ from pathlib import Path
 
 import machine
 
-from basil_gp._text import plural
+from basil_gp.base.text import plural
 
 BENCH = Path(__file__).resolve().parent
 RESULTS_DIR = BENCH / "results"
@@ -118,10 +118,10 @@ def load(name: str) -> dict | None:
 def basil_defaults(task: str) -> dict:
     """What ``basil evolve TASK`` uses by default (toolbox, run settings, patience), to
     tell whether a cached BASIL result still stands for the current defaults."""
-    from basil_gp.config import RunConfig
-    from basil_gp.runner import _default_patience
-    from basil_gp.tasks import get_task
-    from basil_gp.toolbox import make_toolbox, task_defaults
+    from basil_gp.app.config import RunConfig
+    from basil_gp.app.run import _default_patience
+    from basil_gp.base.tasks import get_task
+    from basil_gp.search.toolbox import make_toolbox, task_defaults
 
     run = RunConfig(env=task).to_dict()
     run.pop("seed")
@@ -415,7 +415,7 @@ def ablation_section(tasks=TASKS) -> list[str]:
 STUDY_INTRO = [
     "`python bench/frontier.py`: the paper says λ and an exact rule count let one move along",
     "a performance–interpretability frontier, and that its MAP-Elites archive helps; here",
-    "both are measured. Each run is the loop of `basil_gp.algorithms.basil` with the task's",
+    "both are measured. Each run is the loop of `basil_gp.search.algorithms.basil` with the task's",
     "defaults except what the row changes, with a fixed budget (no early stop, so that every",
     "run of a task costs the same evaluations); the reported policy is chosen on validation",
     "episodes exactly as `basil evolve` chooses it (`select_final`, then `simplify`).",

@@ -86,7 +86,6 @@ def run(args, map_like, chunk_size: int):
     archive, _ = bg.algorithms.basil(
         population,
         tb,
-        tb.archive(),
         ngen=args.generations,
         cxpb=0.5,
         mutpb=0.9,
@@ -110,7 +109,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-dask", action="store_true", help="skip the Dask cluster")
     args = parser.parse_args(argv)
 
-    from basil_gp.parallel import DaskMap, ProcessPoolMap, chunk_size_for
+    from basil_gp.engine.parallel import DaskMap, ProcessPoolMap, chunk_size_for
 
     print("command  ", shlex.join([sys.executable, *sys.argv]))
     print(machine())

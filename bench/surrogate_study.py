@@ -8,7 +8,7 @@ Settings compared: no trust radius, a 5 % radius (the most recorded decisions a
 proposal may change), the 5 % radius with values that count 60 steps after the held
 action instead of the whole episode, then with the policy's own action held as the
 baseline (as the surrogate once compared) against the policy followed (as it does now),
-and last the exhaustive one-rule insertions (:func:`basil_gp.surrogate.insertions`,
+and last the exhaustive one-rule insertions (:func:`basil_gp.search.surrogate.insertions`,
 radii 5, 10 and 20 %) in place of the genetic search.
 
     python bench/surrogate_study.py [--seed 0] [--workers 2]
@@ -29,9 +29,9 @@ import machine  # noqa: E402
 
 import basil_gp as bg  # noqa: E402
 from basil_gp.engine import branch_values  # noqa: E402
-from basil_gp.evaluation import improve_seeds  # noqa: E402
-from basil_gp.parallel import ProcessPoolMap  # noqa: E402
-from basil_gp.surrogate import Surrogate, insertions, split, surrogate_search  # noqa: E402
+from basil_gp.engine.parallel import ProcessPoolMap  # noqa: E402
+from basil_gp.search.evaluator import improve_seeds  # noqa: E402
+from basil_gp.search.surrogate import Surrogate, insertions, split, surrogate_search  # noqa: E402
 
 START = (
     "if y > 1.35 then noop elif angle > 0.4 then fire_right "

@@ -1,4 +1,4 @@
-"""Environment steps per second: ``basil_gp.engine.evaluate`` vs a plain Gymnasium loop.
+"""Environment steps per second: ``basil_gp.engine.rollouts`` vs a plain Gymnasium loop.
 
 On one core (BLAS/OpenMP threads pinned to 1 before NumPy loads), for each native task
 and two populations of 200 policies: "random" (random 1-5-rule policies, as a first

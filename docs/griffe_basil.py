@@ -5,7 +5,7 @@ happy with but Griffe's Google parser reads otherwise:
 
 - ``Example:`` (singular) heads the examples: Griffe knows only ``Examples:`` and would
   render the doctest as prose.
-- Sphinx roles (``:func:`basil_gp.verify```) name other objects: they become links to
+- Sphinx roles (``:func:`basil_gp.language.verify```) name other objects: they become links to
   those objects' entries where the site has one (``~`` keeps the last name only,
   ``text <target>`` shows text), and are code otherwise.
 """

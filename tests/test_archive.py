@@ -10,7 +10,7 @@ from deap import tools
 
 import basil_gp as bg
 from basil_gp import AddStatus, MapElites
-from basil_gp.descriptors import StructureDescriptor
+from basil_gp.search.descriptors import StructureDescriptor
 
 
 def evaluated(text, fitness, episodes=5):

@@ -16,11 +16,11 @@ from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 import basil_gp as bg
-from basil_gp import language
-from basil_gp.cli import main
-from basil_gp.config import RunConfig
-from basil_gp.errors import BasilError, PolicySyntaxError, PolicyTaskError
-from basil_gp.runner import evolve
+from basil_gp.app.cli import main
+from basil_gp.app.config import RunConfig
+from basil_gp.app.run import evolve
+from basil_gp.base.errors import BasilError, PolicySyntaxError, PolicyTaskError
+from basil_gp.language import syntax
 
 POLICY = "if s[2] > -0.02 and s[3] > -0.30 then 1 else 0\n"
 TINY = ["--population", "8", "--generations", "2", "--episodes", "2", "--test-episodes", "5",
@@ -308,15 +308,15 @@ PIECES = ["if", "elif", "else", "then", "and", "s", "[", "]", "<", ">", ">=", "=
 def test_fuzzed_policy_text_parses_or_gives_one_error(pieces, task):
     text = "".join(pieces)
     try:
-        lark = language._ToPolicy(text, bg.get_task(task) if task else None).transform(
-            language._parser().parse(text))
+        lark = syntax._ToPolicy(text, bg.get_task(task) if task else None).transform(
+            syntax._parser().parse(text))
     except Exception:  # noqa: BLE001 - Lark's own view, for comparison only
         lark = None
     try:
         policy = bg.parse(text, task=task)
     except (PolicySyntaxError, PolicyTaskError) as exc:
         assert str(exc)
-        fast = language._fast_parse(text, bg.get_task(task) if task else None)
+        fast = syntax._fast_parse(text, bg.get_task(task) if task else None)
         assert fast is None or isinstance(exc, PolicyTaskError)
         return
     assert lark is not None and policy == lark  # the fast path reads as Lark does

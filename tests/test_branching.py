@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from basil_gp import evaluate, get_task, make_toolbox, parse
-from basil_gp.algorithms import basil
 from basil_gp.engine import branch_values
 from basil_gp.engine.branching import NotDeterministicWarning
-from basil_gp.surrogate import Surrogate
+from basil_gp.search.algorithms import basil
+from basil_gp.search.surrogate import Surrogate
 
 
 class NoisyWalk(gym.Env):
@@ -161,7 +161,7 @@ def test_forced_through_gymnasium_a_native_task_evolves_the_same_archive():
     for backend in ("auto", "gymnasium"):
         tb = make_toolbox("MountainCar-v0", seed=3, backend=backend, episodes=2,
                           confirm=0, validation_episodes=5)
-        archive, logbook = basil(tb.population(n=12), tb, tb.archive(), ngen=2, cxpb=0.5,
+        archive, logbook = basil(tb.population(n=12), tb, ngen=2, cxpb=0.5,
                                  mutpb=0.9, n_elites=4)
         archives.append(
             sorted((cell, str(e), e.fitness.values) for cell, e in archive.items())

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 import basil_gp as bg
-from basil_gp.runner import read_checkpoint
+from basil_gp.app.run_dir import read_checkpoint
 
 BASIL = shutil.which("basil", path=str(Path(sys.executable).parent)) or "basil"
 PAPER_CARTPOLE = "if s[2] > -0.02 and s[3] > -0.30 then 1 else 0\n"
@@ -81,7 +81,7 @@ def test_export_python_acts_like_the_policy(policy_file, tmp_path):
     states[:50, 2] = np.float32(-0.02)  # on the threshold itself
     assert all(namespace["act"](s) == policy.act(s) for s in states)
     doc = basil("export", policy_file, "--format", "json", "--env", "CartPole-v1")
-    from basil_gp.export import from_json
+    from basil_gp.language.export import from_json
 
     assert from_json(doc.stdout) == policy
     md = basil("export", policy_file, "--format", "markdown", "--env", "CartPole-v1")

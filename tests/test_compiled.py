@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from basil_gp.base.errors import PolicyTaskError
 from basil_gp.engine import PolicyBatch, compile_policies
-from basil_gp.engine.compiled import extend_observations
-from basil_gp.errors import PolicyTaskError
-from basil_gp.policy import Policy, Predicate, Rule
+from basil_gp.engine.arrays import extend_observations
+from basil_gp.language.policy import Policy, Predicate, Rule
 
 D = 4
 f32 = st.floats(width=32, allow_nan=False)  # observations: infinities too

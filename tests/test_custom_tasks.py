@@ -17,8 +17,8 @@ import pytest
 
 import basil_gp as bg
 from basil_gp import export
-from basil_gp.cli import main
-from basil_gp.evaluation import test_seeds
+from basil_gp.app.cli import main
+from basil_gp.search.evaluator import test_seeds
 
 VARIABLES = "position,velocity"
 ACTIONS = "left,stay,right"
@@ -97,9 +97,9 @@ def in_user_dir(user_dir, monkeypatch) -> Path:
 
 
 def basil(args: list[str], cwd: Path, how: str = "module") -> subprocess.CompletedProcess:
-    """``basil ARGS`` in ``cwd``, as ``python -m basil_gp.cli`` or the console script."""
+    """``basil ARGS`` in ``cwd``, as ``python -m basil_gp.app.cli`` or the console script."""
     if how == "module":
-        command = [sys.executable, "-m", "basil_gp.cli", *args]
+        command = [sys.executable, "-m", "basil_gp.app.cli", *args]
     else:
         command = [str(Path(sys.executable).parent / "basil"), *args]
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}  # only cwd finds my_envs
@@ -342,7 +342,7 @@ def test_a_callable_without_a_time_limit_needs_one():
 def test_a_callable_task_evolves():
     tb = bg.make_toolbox(make_car, seed=0)
     archive, logbook = bg.algorithms.basil(
-        tb.population(n=10), tb, tb.archive(), ngen=2, cxpb=0.5, mutpb=0.9, n_elites=3,
+        tb.population(n=10), tb, ngen=2, cxpb=0.5, mutpb=0.9, n_elites=3,
         verbose=False,
     )
     assert len(logbook) == 2 and len(archive) > 0
@@ -362,7 +362,7 @@ def test_the_users_names_in_parse_unparse_trace_and_export():
     assert bg.unparse(policy, spec) == bg.unparse(POLICY)
     with pytest.raises(bg.PolicySyntaxError):
         bg.parse(text)  # the names belong to the task
-    episode = bg.explain.trace(policy, spec, seed=3, steps=4)
+    episode = bg.trace(policy, spec, seed=3, steps=4)
     lines = episode.format().splitlines()  # the trace keeps the spec and its names
     assert lines[0].startswith("step 0: position=")
     assert re.search(r"-> (left|stay|right)", lines[0])

@@ -12,7 +12,7 @@ import pytest
 
 import basil_gp
 
-MODULES = sorted(
+MODULES = ["basil_gp"] + sorted(
     name for _, name, _ in pkgutil.walk_packages(basil_gp.__path__, prefix="basil_gp.")
 )
 

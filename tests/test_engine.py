@@ -7,15 +7,15 @@ import numpy as np
 import pytest
 
 import basil_gp.engine as engine
+from basil_gp.base.errors import PolicyTaskError, TaskError
+from basil_gp.base.tasks import get_task, threshold_sets
 from basil_gp.engine import Evaluation, evaluate
 from basil_gp.engine.exact import check_exact_math
 from basil_gp.engine.generic import rollout_generic
-from basil_gp.engine.jit import jit_ready
-from basil_gp.engine.native import native_kernel
+from basil_gp.engine.numba_kernels import jit_ready
+from basil_gp.engine.numpy_kernels import native_kernel
 from basil_gp.engine.reference import reference_episode, reference_returns
-from basil_gp.errors import PolicyTaskError, TaskError
-from basil_gp.policy import Policy, Predicate, Rule
-from basil_gp.tasks import get_task, threshold_sets
+from basil_gp.language.policy import Policy, Predicate, Rule
 
 
 def policy(rules, fallback):
@@ -120,7 +120,7 @@ def test_compiled_kernels_equal_numpy_kernels(task):
 
 
 def test_compiled_square_is_the_c_library_pow():
-    from basil_gp.engine.jit import TWO, _math_sample
+    from basil_gp.engine.numba_kernels import TWO, _math_sample
 
     rng = np.random.default_rng(3)
     x = np.concatenate([

@@ -11,14 +11,14 @@ from deap import algorithms as deap_algorithms
 from deap import tools
 
 import basil_gp as bg
-from basil_gp.errors import ConfigError
-from basil_gp.evaluation import confirm_seeds, search_seeds, test_seeds
+from basil_gp.base.errors import ConfigError
+from basil_gp.search.evaluator import confirm_seeds, search_seeds, test_seeds
 
 
 def small_run(seed, ngen=6, **config):
     tb = bg.make_toolbox("CartPole-v1", seed=seed, **config)
     archive, log = bg.algorithms.basil(
-        tb.population(n=40), tb, tb.archive(), ngen=ngen, cxpb=0.5, mutpb=0.9, n_elites=10,
+        tb.population(n=40), tb, ngen=ngen, cxpb=0.5, mutpb=0.9, n_elites=10,
         verbose=False, target=float("inf"),
     )
     return archive, log
@@ -136,7 +136,7 @@ def test_statistics_names_that_clash_with_the_logbook_are_refused():
     stats = tools.Statistics(key=lambda ind: ind.fitness.values[0])
     stats.register("mean", np.mean)
     with pytest.raises(ConfigError, match="mean.*clash"):
-        bg.algorithms.basil(tb.population(n=4), tb, tb.archive(), ngen=1, cxpb=0.5,
+        bg.algorithms.basil(tb.population(n=4), tb, ngen=1, cxpb=0.5,
                             mutpb=0.5, n_elites=2, stats=stats, verbose=False)
 
 
@@ -171,7 +171,7 @@ def test_archive_works_with_statistics_and_hall_of_fame_in_basil():
     stats = tools.Statistics(key=lambda ind: ind.fitness.values[0])
     stats.register("max", np.max)
     hof = tools.HallOfFame(1)
-    archive, log = bg.algorithms.basil(tb.population(n=30), tb, tb.archive(), ngen=3, cxpb=0.5,
+    archive, log = bg.algorithms.basil(tb.population(n=30), tb, ngen=3, cxpb=0.5,
                                        mutpb=0.9, n_elites=8, stats=stats, halloffame=hof,
                                        verbose=False, target=float("inf"))
     assert "max" in log.header and log[-1]["max"] == archive.best.fitness.values[0]
@@ -214,7 +214,7 @@ def test_bad_settings_name_the_key():
 
 def test_short_cartpole_evolution_reaches_500_on_held_out_episodes():
     tb = bg.make_toolbox("CartPole-v1", seed=0)
-    archive, log = bg.algorithms.basil(tb.population(n=100), tb, tb.archive(), ngen=40,
+    archive, log = bg.algorithms.basil(tb.population(n=100), tb, ngen=40,
                                        cxpb=0.5, mutpb=0.9, n_elites=25, verbose=False)
     best = bg.algorithms.select_final(archive, tb)
     held_out = bg.evaluate([best], "CartPole-v1", seeds=test_seeds(1000))[0]
@@ -223,7 +223,7 @@ def test_short_cartpole_evolution_reaches_500_on_held_out_episodes():
 
 
 def test_prune_drops_only_what_validation_does_not_need():
-    from basil_gp.runner import prune
+    from basil_gp.search.pruning import prune
 
     tb = bg.make_toolbox("CartPole-v1", seed=0, validation_episodes=50)
     needed = bg.parse("if s[1] < -0.4 then 1 elif s[2] > 0.02 then 1 else 0")
@@ -250,7 +250,7 @@ def test_restart_breeds_a_random_population_from_its_own_elites():
         def keep(gen, population, archive, logbook):
             populations[gen] = [p.key() for p in population]
 
-        archive, log = algorithms.basil(stuck, tb, tb.archive(), ngen=6, cxpb=0.5, mutpb=0.9,
+        archive, log = algorithms.basil(stuck, tb, ngen=6, cxpb=0.5, mutpb=0.9,
                                         n_elites=3, verbose=False, target=1e9, restart=2,
                                         on_generation=keep)
         return archive, log, populations

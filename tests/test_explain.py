@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 import basil_gp as bg
+from basil_gp.app.explain import PruneReport, RuleUsage, prune_unused, rule_usage, trace
+from basil_gp.base.errors import BasilError
+from basil_gp.base.tasks import threshold_sets
 from basil_gp.engine import evaluate
-from basil_gp.errors import BasilError
-from basil_gp.explain import PruneReport, RuleUsage, prune_unused, rule_usage, trace
-from basil_gp.operators import SearchSpace, random_policy
-from basil_gp.tasks import threshold_sets
+from basil_gp.search.operators import SearchSpace, random_policy
 
 CARTPOLE = "if s[3] > 0.3 then 1 elif s[2] > 0 and s[3] > -0.3 then 1 else 0"
 MOUNTAINCAR = "if s[1] > 0 then 2 elif s[0] < -0.5 and s[1] > -0.005 then 2 else 0"
@@ -180,7 +180,7 @@ def count_frames(path):
 def test_gif_has_one_frame_per_step_plus_the_first(tmp_path):
     pytest.importorskip("PIL")
     pytest.importorskip("pygame")
-    from basil_gp.render import render_gif
+    from basil_gp.app.render import render_gif
 
     policy = bg.parse(CARTPOLE)
     path = tmp_path / "episode.gif"
@@ -194,7 +194,7 @@ def test_gif_has_one_frame_per_step_plus_the_first(tmp_path):
 
 @pytest.mark.parametrize("module", ["PIL", "pygame"])
 def test_missing_render_extra_names_the_install(monkeypatch, tmp_path, module):
-    from basil_gp.render import MissingExtraError, render_gif
+    from basil_gp.app.render import MissingExtraError, render_gif
 
     monkeypatch.setitem(sys.modules, module, None)
     with pytest.raises(MissingExtraError) as info:

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from basil_gp import ConfigError, evaluate, make_toolbox, parse
-from basil_gp.config import RunConfig
+from basil_gp.app.config import RunConfig
 from basil_gp.engine import branch_values
-from basil_gp.improve import _Scorer, improve, propose
+from basil_gp.search.edits import _Scorer, improve, propose
 
 POLICIES = {
     "CartPole-v1": "if s[2] > 0.0 then 1\nelif s[3] > 0.5 then 1\nelse 0",
@@ -72,7 +72,7 @@ def test_a_task_without_a_native_kernel_branches_in_gymnasium():
 def test_branch_values_fall_back_to_gymnasium_without_exact_compiled_math(monkeypatch):
     """Where the compiled kernels would not give Gymnasium's bits, branch values replay
     in Gymnasium's envs instead: the same values."""
-    import basil_gp.engine.jit as jit
+    import basil_gp.engine.numba_kernels as jit
 
     policy = parse(POLICIES["CartPole-v1"])
     expected = branch_values(policy, "CartPole-v1", [0], stride=9)
@@ -175,7 +175,7 @@ def test_basil_breeds_from_what_improve_returns():
     def keep(gen, population, archive, logbook):
         bred[gen] = [p.key() for p in population]
 
-    archive, _ = algorithms.basil(tb.population(n=20), tb, tb.archive(), ngen=4, cxpb=0.5,
+    archive, _ = algorithms.basil(tb.population(n=20), tb, ngen=4, cxpb=0.5,
                                   mutpb=0.9, n_elites=5, verbose=False, target=1e9,
                                   improve_every=2, on_generation=keep)
     assert asked == [2, 4]
@@ -200,7 +200,7 @@ def test_basil_asks_for_edits_only_when_the_search_stalls():
     stuck = [parse("if s[0] > 9.0 then 1 else 0") for _ in range(10)]
     tb.register("mutate", lambda child: (child,))
     tb.register("mate", lambda a, b: (a, b))
-    _, log = algorithms.basil(stuck, tb, tb.archive(), ngen=7, cxpb=0.5, mutpb=0.9,
+    _, log = algorithms.basil(stuck, tb, ngen=7, cxpb=0.5, mutpb=0.9,
                               n_elites=3, verbose=False, target=1e9, improve_stall=2)
     assert len(set(log.select("val"))) == 1  # no progress after generation 1
     # stale is 1 after gen 2, 2 after gen 3, ...: edits in the generation after 2 and 4
@@ -208,7 +208,7 @@ def test_basil_asks_for_edits_only_when_the_search_stalls():
 
 
 def test_evolve_applies_the_edits_and_reports_them(tmp_path):
-    from basil_gp.runner import evolve
+    from basil_gp.app.run import evolve
 
     settings = dict(env="Acrobot-v1", population=20, generations=2, episodes=2,
                     validation_episodes=50, test_episodes=20, patience=None)
@@ -236,7 +236,7 @@ def test_edits_proposed_from_gymnasiums_branches_are_the_kernels_edits():
 
 
 def test_edits_run_on_a_task_without_a_native_kernel(tmp_path):
-    from basil_gp.runner import evolve
+    from basil_gp.app.run import evolve
 
     config = RunConfig(env="BasilTestShortCartPole-v0", improve=1, generations=1, population=10,
                        validation_episodes=20, test_episodes=10, patience=None)
@@ -246,11 +246,11 @@ def test_edits_run_on_a_task_without_a_native_kernel(tmp_path):
 
 WARM_CHECK = """
 from basil_gp import parse
-from basil_gp.engine import branch_values, evaluate, jit
-from basil_gp.engine.evaluate import warm_up
+from basil_gp.engine import branch_values, evaluate, numba_kernels
+from basil_gp.engine.rollouts import warm_up
 
 warm_up("{task}")
-kernels = (jit._rollout, jit._branch_values)
+kernels = (numba_kernels._rollout, numba_kernels._branch_values)
 warm = [len(k.signatures) for k in kernels]
 policy = parse("if s[0] > 0 and s[1] < 0 then 1 else 0")
 evaluate([policy], "{task}", episodes=2)
@@ -266,7 +266,7 @@ def test_warm_up_loads_every_kernel_the_search_and_the_edits_use(task):
     import subprocess
     import sys
 
-    from basil_gp.engine.jit import jit_ready
+    from basil_gp.engine.numba_kernels import jit_ready
 
     if not jit_ready():
         pytest.skip("the compiled kernels are not in use on this machine")

@@ -12,9 +12,10 @@ import numpy as np
 import pytest
 
 import basil_gp as bg
-from basil_gp import algorithms, tasks
-from basil_gp.cli import main
-from basil_gp.errors import TaskError
+from basil_gp import algorithms
+from basil_gp.app.cli import main
+from basil_gp.base import tasks
+from basil_gp.base.errors import TaskError
 
 needs_box2d = pytest.mark.skipif(
     importlib.util.find_spec("Box2D") is None,
@@ -54,7 +55,7 @@ def test_names_parse_and_print():
 @needs_box2d
 @needs_seed_file
 def test_threshold_sets_suit_the_ranges():
-    sets = bg.tasks.threshold_sets(TASK)
+    sets = bg.threshold_sets(TASK)
     assert len(sets) == 8
     assert min(sets[1]) <= 0.0 and max(sets[1]) >= 1.4  # from the pad to the start height
     assert 0.0 in sets[4] and max(sets[4]) <= 1.0  # tilt: a few tenths of a radian
@@ -94,7 +95,7 @@ def test_two_generations_evolve_and_keep_the_archive():
     tb = bg.make_toolbox(TASK, seed=1, episodes=2, validation_episodes=2, descriptor="behaviour")
     assert tb.config["max_rules"] == 12 and tb.config["max_predicates"] == 3
     population = tb.seed_population([SEED_FILE.read_text()], 6)
-    archive, log = algorithms.basil(population, tb, tb.archive(), ngen=2, cxpb=0.5,
+    archive, log = algorithms.basil(population, tb, ngen=2, cxpb=0.5,
                                     mutpb=0.9, n_elites=2, verbose=False)
     assert len(log) == 2 and len(archive) >= 1
     assert archive.labels == ("x", "vy")  # mean horizontal position, mean descent speed

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import basil_gp as bg
-from basil_gp.operators import (
+from basil_gp.search.operators import (
     MUTATIONS,
     SearchSpace,
     crossover,

@@ -16,8 +16,7 @@ import pytest
 from distributed import Client, LocalCluster
 
 import basil_gp as bg
-from basil_gp.evaluation import Evaluator, search_seeds
-from basil_gp.parallel import (
+from basil_gp.engine.parallel import (
     DaskMap,
     MissingExtraError,
     ProcessPoolMap,
@@ -26,6 +25,7 @@ from basil_gp.parallel import (
     make_map,
     n_workers,
 )
+from basil_gp.search.evaluator import Evaluator, search_seeds
 
 TASK, SEED, POPULATION, GENERATIONS = "CartPole-v1", 3, 40, 5
 
@@ -39,7 +39,6 @@ def evolve(map=None, chunk_size: int = 0, on_generation=None):
     return bg.algorithms.basil(
         tb.population(n=POPULATION),
         tb,
-        tb.archive(),
         ngen=GENERATIONS,
         cxpb=0.5,
         mutpb=0.5,
@@ -203,7 +202,7 @@ def test_missing_dask_names_the_extra(monkeypatch):
 
 def test_one_missing_extra_error_for_every_extra():
     """Catching the class of one extra catches the others: there is only one."""
-    from basil_gp import render
+    from basil_gp.app import render
 
     assert render.MissingExtraError is MissingExtraError is bg.MissingExtraError
     assert issubclass(MissingExtraError, ImportError)
@@ -314,7 +313,7 @@ def test_dask_unreachable_scheduler_fails_fast():
 
 def test_few_policies_split_their_episodes_over_the_jobs_with_the_same_returns():
     from basil_gp import parse
-    from basil_gp.evaluation import Evaluator
+    from basil_gp.search.evaluator import Evaluator
 
     policies = [parse("if s[2] > 0 then 1 else 0"), parse("if s[3] > 0 then 1 else 0")]
     seen = []

@@ -10,11 +10,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from basil_gp import get_task, make_toolbox, parse
-from basil_gp.algorithms import basil
 from basil_gp.engine import branch_values
-from basil_gp.policy import Policy, Predicate, Rule
-from basil_gp.surrogate import Surrogate, insertions, iterate, split, surrogate_search
-from basil_gp.toolbox import derived_defaults, task_defaults
+from basil_gp.language.policy import Policy, Predicate, Rule
+from basil_gp.search.algorithms import basil
+from basil_gp.search.surrogate import Surrogate, insertions, iterate, split, surrogate_search
+from basil_gp.search.toolbox import derived_defaults, task_defaults
 
 WEAK = parse("if s[2] > 0.0 then 1 else 0")  # CartPole: about 40 steps
 
@@ -140,7 +140,7 @@ def test_the_algorithm_iterates_every_k_generations_and_breeds_from_the_result()
         return child
 
     tb.iterate = fake_iterate
-    archive, _ = basil(tb.population(n=10), tb, tb.archive(), ngen=4, cxpb=0.5, mutpb=0.9,
+    archive, _ = basil(tb.population(n=10), tb, ngen=4, cxpb=0.5, mutpb=0.9,
                        n_elites=3, verbose=False)
     assert calls == [2, 4]
     assert any(str(e) == str(good) for e in archive)

@@ -1,4 +1,4 @@
-"""Tests of basil_gp.verify: round trip, task checks, lints and simplify."""
+"""Tests of basil_gp.language.verify: round trip, task checks, lints and simplify."""
 
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from basil_gp.errors import PolicySyntaxError, TaskError
-from basil_gp.language import parse, unparse
-from basil_gp.policy import Policy, Predicate, Rule
-from basil_gp.tasks import get_task
-from basil_gp.verify import KINDS, Lint, VerifyReport, lints, simplify, verify
+from basil_gp.base.errors import PolicySyntaxError, TaskError
+from basil_gp.base.tasks import get_task
+from basil_gp.language.policy import Policy, Predicate, Rule
+from basil_gp.language.syntax import parse, unparse
+from basil_gp.language.verify import KINDS, Lint, VerifyReport, lints, simplify, verify
 
 CARTPOLE = "if s[2] > -0.02 and s[3] > -0.30 then 1 else 0"
 MOUNTAINCAR = (
@@ -643,7 +643,7 @@ def test_report_and_lint_types():
 
 
 def test_verify_module_imports_no_gymnasium():
-    verify_module = importlib.import_module("basil_gp.verify")
+    verify_module = importlib.import_module("basil_gp.language.verify")
     tree = ast.parse(Path(verify_module.__file__).read_text(encoding="utf-8"))
     names = set()
     for node in ast.walk(tree):

@@ -1,14 +1,14 @@
 """Batched, Gymnasium-exact evaluation of rule-list policies.
 
 Example:
-    >>> from basil_gp.policy import Policy, Predicate, Rule
+    >>> from basil_gp.language.policy import Policy, Predicate, Rule
     >>> p = Policy([Rule((Predicate(2, ">", 0.0),), 1)], fallback=0)
     >>> evaluate([p], "CartPole-v1", episodes=2)
     array([[41., 51.]])
 """
 
-from .compiled import CompiledPolicies, PolicyBatch, compile_policies
-from .evaluate import BranchValues, Evaluation, branch_values, evaluate
+from .arrays import CompiledPolicies, PolicyBatch, compile_policies
+from .rollouts import BranchValues, Evaluation, branch_values, evaluate
 
 __all__ = [
     "BranchValues",

@@ -18,9 +18,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from ..policy import Policy
-from ..tasks import TaskSpec, get_task
-from .compiled import compile_policies
+from ..base.tasks import TaskSpec, get_task
+from ..language.policy import Policy
+from .arrays import compile_policies
 from .generic import env_copies, rollout_generic
 
 GENERIC_BATCH = 32  # environment copies stepped together
@@ -166,7 +166,7 @@ def record_episode(policy: Policy, spec: TaskSpec, seed: int, max_steps: int):
 
     Example:
         >>> from basil_gp import parse
-        >>> from basil_gp.tasks import get_task
+        >>> from basil_gp.base.tasks import get_task
         >>> obs, actions, rewards = record_episode(parse("if s[2] > 0 then 1 else 0"),
         ...                                        get_task("CartPole-v1"), 0, 500)
         >>> obs.shape, int(actions[0]), float(rewards.sum())

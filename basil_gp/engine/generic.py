@@ -20,9 +20,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..tasks import TaskSpec, get_task
-from .compiled import CompiledPolicies, PolicyBatch, extend_observations
-from .native import Rollout
+from ..base.tasks import TaskSpec, get_task
+from .arrays import CompiledPolicies, PolicyBatch, extend_observations
+from .numpy_kernels import Rollout
 
 
 def rollout_generic(
@@ -55,8 +55,8 @@ def rollout_generic(
             early (its return is then that of its first ``stop_steps[i]`` steps).
 
     Example:
-        >>> from basil_gp.policy import Policy, Predicate, Rule
-        >>> from basil_gp.engine.compiled import compile_policies
+        >>> from basil_gp.language.policy import Policy, Predicate, Rule
+        >>> from basil_gp.engine.arrays import compile_policies
         >>> c = compile_policies([Policy([Rule((Predicate(2, ">", 0.0),), 1)], 0)])
         >>> rollout_generic(c, "CartPole-v1", [0, 1], 500, n_envs=2).returns
         array([[41., 51.]])
@@ -165,7 +165,7 @@ def env_copies(spec: TaskSpec, n: int, max_steps: int | None) -> list:
     episode starts with ``reset(seed=...)``, so nothing carries over.
 
     Example:
-        >>> from basil_gp.tasks import get_task
+        >>> from basil_gp.base.tasks import get_task
         >>> spec = get_task("CartPole-v1")
         >>> env_copies(spec, 2, 500)[0] is env_copies(spec, 3, 500)[0]
         True

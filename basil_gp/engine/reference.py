@@ -1,7 +1,7 @@
 """The plain Gymnasium step loop every engine result is checked against.
 
 One environment, one episode at a time, :meth:`Policy.act <basil_gp.Policy.act>` on each
-observation: slow, obviously right, and what :func:`~basil_gp.engine.evaluate` must equal.
+observation: slow, obviously right, and what :func:`~basil_gp.engine.rollouts` must equal.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..policy import Policy
+from ..language.policy import Policy
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ def reference_episode(policy: Policy, env, seed: int) -> Episode:
 
     Example:
         >>> import gymnasium as gym
-        >>> from basil_gp.policy import Policy, Predicate, Rule
+        >>> from basil_gp.language.policy import Policy, Predicate, Rule
         >>> p = Policy([Rule((Predicate(2, ">", 0.0),), 1)], fallback=0)
         >>> reference_episode(p, gym.make("CartPole-v1"), seed=0).ret
         41.0
@@ -60,12 +60,12 @@ def reference_returns(policies, task, seeds) -> np.ndarray:
     """``[P, E]`` returns of the plain step loop (see :func:`reference_episode`).
 
     Example:
-        >>> from basil_gp.policy import Policy, Predicate, Rule
+        >>> from basil_gp.language.policy import Policy, Predicate, Rule
         >>> p = Policy([Rule((Predicate(2, ">", 0.0),), 1)], fallback=0)
         >>> reference_returns([p], "CartPole-v1", [0, 1])
         array([[41., 51.]])
     """
-    from ..tasks import get_task
+    from ..base.tasks import get_task
 
     env = get_task(task).make_env()
     try:

@@ -1,0 +1,275 @@
+"""One evolution run end to end: the toolbox, the algorithm, then the final choice
+(edits, simplification, pruning, the held-out test).
+
+The CLI and notebooks call :func:`evolve`. Where the run lives on disk is
+:mod:`~basil_gp.app.run_dir`; what it leaves there, :mod:`~basil_gp.app.artefacts`.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from ..engine.parallel import CHUNKS_PER_WORKER, chunk_size_for, n_workers
+from ..engine.rollouts import warm_up
+from ..language.policy import Policy
+from ..language.verify import simplify
+from ..search import algorithms
+from ..search.archive import MapElites
+from ..search.edits import improve
+from ..search.evaluator import test_seeds
+from ..search.pruning import prune
+from ..search.toolbox import make_toolbox
+from . import checkpoint
+from .artefacts import RunResult, write_artefacts
+from .config import RunConfig
+from .run_dir import (
+    check_out_dir,
+    check_same_run,
+    claim,
+    load_run,
+    restore_checkpoint,
+    write_checkpoint,
+)
+
+
+def default_out_dir(env: str) -> Path:
+    """``runs/<env>-<timestamp>`` (a module-qualified id without its module).
+
+    Example:
+        >>> out = default_out_dir("CartPole-v1")
+        >>> out.parent, out.name.startswith("CartPole-v1-")
+        (PosixPath('runs'), True)
+        >>> default_out_dir("my_envs:MyCar-v0").name.startswith("MyCar-v0-")
+        True
+    """
+    name = re.sub(r"[^A-Za-z0-9_.-]", "_", env.rpartition(":")[2].replace("/", "-"))
+    return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def evolve(
+    config: RunConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: Callable | None = None,
+    map: Callable | None = None,
+) -> RunResult:
+    """Run (or resume) BASIL as ``config`` says, writing everything under ``out``.
+
+    Nothing is written until the run can start (settings, task and seed policies
+    checked); ``out`` must be new, empty or a directory of :func:`resume_config`'s kind.
+
+    Args:
+        config: the run's settings; on resume, the run's own config (from
+            :func:`resume_config`), or ``RunConfig(env="")`` for the stored one.
+        out: the run directory (``config.json``, ``checkpoint.json``, artefacts).
+        resume: continue the run whose checkpoint (or, before the first one, whose
+            ``config.json``) is in ``out``; the result is exactly the one an
+            uninterrupted run with the same seed gives.
+        progress: ``f(gen, record, archive)`` after every generation.
+        map: a map for evaluation chunks (a process pool, Dask); default: in process.
+
+    Example:
+        >>> import tempfile
+        >>> out = Path(tempfile.mkdtemp()) / "run"
+        >>> config = RunConfig(env="CartPole-v1", population=10, generations=2,
+        ...                    validation_episodes=10, test_episodes=10)
+        >>> result = evolve(config, out)
+        >>> result.generations, len(result.test_returns)
+        (2, 10)
+        >>> sorted(path.name for path in out.iterdir())  # doctest: +NORMALIZE_WHITESPACE
+        ['archive.json', 'archive.png', 'best.basil', 'checkpoint.json', 'config.json',
+         'logbook.csv', 'progress.png', 'report.md']
+    """
+    out = Path(out)
+    state = None
+    if resume:
+        stored, state = load_run(out)
+        config = config if config.env else stored
+        check_same_run(config, stored, out)
+    else:
+        check_out_dir(out)
+    config.check()
+    spec = config.task()
+    config = config.with_defaults(spec)
+    config.check()
+    assert config.population is not None and config.generations is not None  # defaults set
+    chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
+    jobs = n_workers(map) * CHUNKS_PER_WORKER if map is not None else 1
+    toolbox = make_toolbox(
+        spec, seed=config.seed, map=map, chunk_size=chunk_size, jobs=jobs,
+        **config.toolbox_settings()
+    )
+    patience = config.patience if config.patience is not None else _default_patience(spec)
+    finished = False
+    if state is None:
+        population = _initial_population(config, toolbox)
+        archive, logbook, start = toolbox.archive(), None, 1
+        toolbox_elapsed = toolbox_cpu = 0.0
+        if not resume:
+            claim(out, config)
+    else:
+        population, archive, logbook = restore_checkpoint(state, toolbox, out)
+        start = state["generation"] + 1
+        finished = state["finished"] and (
+            state.get("stopped", True) or start > config.generations
+        )
+        toolbox_elapsed, toolbox_cpu = state["elapsed"], state["cpu"]
+
+    warm_up(spec)  # the compiled kernels load once per process, before the clock starts
+    started, cpu_started = time.perf_counter(), time.process_time()
+    latest: dict = {}
+
+    def snapshot(gen, population, archive, logbook, finished=False) -> checkpoint.Frozen:
+        return checkpoint.freeze(
+            config=config.to_dict(),
+            generation=gen,
+            population=population,
+            archive=archive,
+            logbook=logbook,
+            rng=toolbox.rng,
+            elapsed=toolbox_elapsed + time.perf_counter() - started,
+            cpu=toolbox_cpu + time.process_time() - cpu_started,
+            finished=finished,
+        )
+
+    def on_generation(gen, population, archive, logbook):
+        # Captured now (written out only when a checkpoint is due): the next generation
+        # evaluates this population in place.
+        latest["state"] = snapshot(gen, population, archive, logbook)
+        latest["population"] = population
+        if gen % config.checkpoint_every == 0:
+            write_checkpoint(out, latest["state"].data())
+        if progress is not None:
+            progress(gen, logbook[-1], archive)
+
+    if not finished:
+        try:
+            archive, logbook = algorithms.basil(
+                population,
+                toolbox,
+                cxpb=config.cxpb,
+                mutpb=config.mutpb,
+                ngen=config.generations,
+                archive=archive,
+                n_elites=config.n_elites(),
+                verbose=False,
+                target=config.target,
+                patience=patience,
+                start_gen=start,
+                logbook=logbook,
+                on_generation=on_generation,
+            )
+        except KeyboardInterrupt:
+            if "state" in latest:  # the last complete generation
+                write_checkpoint(out, latest["state"].data())
+            raise
+    search_time = toolbox_elapsed + time.perf_counter() - started
+    search_cpu = toolbox_cpu + time.process_time() - cpu_started
+    generations = logbook[-1]["gen"] if logbook else 0
+    if not finished:  # a finished run's checkpoint stays as it is
+        final = snapshot(generations, latest.get("population", population), archive, logbook,
+                         True).data()
+        final.update(elapsed=search_time, cpu=search_cpu,
+                     stopped=_stopped(logbook, toolbox, config, patience))
+        write_checkpoint(out, final)
+
+    chosen = algorithms.select_final(archive, toolbox)
+    edits_started, edits_cpu = time.perf_counter(), time.process_time()
+    chosen, edits = _improve(chosen, toolbox, config, spec)
+    best = simplify(chosen, spec)  # the same action on every state, fewer predicates
+    best, best.validation = prune(best, toolbox, chosen.validation)
+    search_time += time.perf_counter() - edits_started  # the edits are search, too
+    search_cpu += time.process_time() - edits_cpu
+    best.mean_return = chosen.mean_return  # of the search episodes, before any pruning
+    seeds = test_seeds(config.test_episodes)
+    test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
+    best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
+    _test_elites(archive, toolbox, seeds, _test_elites_limit(config, spec))
+    result = RunResult(
+        best, test_returns, archive, logbook, generations, search_time, out, config, edits,
+        search_cpu,
+    )
+    write_artefacts(result)
+    return result
+
+
+def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
+    """Whether the search stopped on its target or its patience (not on its last
+    generation): more generations would not continue it."""
+    if not len(logbook):
+        return False
+    target = toolbox.target if config.target is None else config.target
+    _, stale = algorithms._progress_so_far(logbook, toolbox.evaluator.lam)
+    reached = target is not None and logbook[-1]["val"] >= target
+    return bool(reached or (patience is not None and stale >= patience))
+
+
+# MountainCar-v0: twice its restart (toolbox.TASK_DEFAULTS), so a restarted search has as
+# long to climb as the first
+DEFAULT_PATIENCE = {"MountainCar-v0": 120, "Acrobot-v1": 50}
+# Rounds of advantage-guided edits of the final policy (basil_gp.search.edits), where they pay
+DEFAULT_IMPROVE = {"Acrobot-v1": 8}
+
+
+def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:
+    """The chosen policy after advantage-guided edits, kept only if its validation
+    fitness is at least the chosen one's; and the edits' log (kept edits the validation
+    check undid are marked ``undone``)."""
+    rounds = config.improve if config.improve is not None else DEFAULT_IMPROVE.get(spec.id, 0)
+    if not rounds:
+        return chosen, []
+    improved, log = improve(simplify(chosen, spec), toolbox, rounds)  # dead rules freed first
+    if not any(r["accepted"] for r in log):
+        return chosen, log
+    improved.validation = float(toolbox.validate([improved])[0])
+    lam = toolbox.evaluator.lam
+    kept = improved.validation - lam * improved.complexity
+    if kept < chosen.validation - lam * chosen.complexity:
+        return chosen, [{**r, "undone": r["accepted"]} for r in log]
+    return improved, log
+
+
+def _default_patience(spec) -> int | None:
+    """Generations without progress before stopping (none where a target exists)."""
+    return None if spec.max_return is not None else DEFAULT_PATIENCE.get(spec.id, 60)
+
+
+def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
+    if not config.init:
+        return toolbox.population(n=config.population)
+    from ..base.files import read_policy_text
+
+    texts = [read_policy_text(path) for path in config.init]
+    return toolbox.seed_population(texts, config.population)
+
+
+# Only the fittest elites get the held-out test in archive.json (it costs as many
+# episodes per elite as the best policy's), fewer where episodes are slow to run;
+# test_elites says otherwise.
+TEST_ELITES = 50
+GYMNASIUM_TEST_ELITES = 5  # a task on Gymnasium's envs: a thousand episodes cost minutes
+
+
+def _test_elites_limit(config: RunConfig, spec) -> int:
+    """How many elites, fittest first, get the held-out test."""
+    if config.test_elites is not None:
+        return config.test_elites
+    from ..engine.rollouts import task_kernel
+
+    return TEST_ELITES if task_kernel(spec) is not None else GYMNASIUM_TEST_ELITES
+
+
+def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:
+    elites = archive.top(limit)
+    returns, _ = toolbox.evaluator.returns(elites, seeds, map=toolbox.map)
+    for elite, row in zip(elites, returns):
+        elite.test = {"mean": float(row.mean()), "std": float(row.std())}
+
+
+# -- artefacts ------------------------------------------------------------------------
+
+

@@ -1,0 +1,637 @@
+"""What basil-gp knows about a task: spaces, names, limits and threshold sets.
+
+A task is a Gymnasium id (``"CartPole-v1"``), a module-qualified id whose module
+registers the environment on import (``"my_envs:MyCar-v0"``, Gymnasium's convention),
+either with ``gymnasium.make`` keyword arguments, or a zero-argument callable that
+returns an environment. The table of names is plain data; Gymnasium is imported only
+when a spec is built.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import importlib
+import keyword
+import math
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from .errors import PolicyTaskError, TaskError
+
+# Variable and action names from Gymnasium's documentation, plus the useful range of
+# each variable as (low, high, step) for the threshold sets.
+_KNOWN: dict[str, dict] = {
+    "CartPole-v1": dict(
+        obs_names=("cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"),
+        action_names=("push_left", "push_right"),
+        ranges=((-2.4, 2.4, 0.24), (-2.0, 2.0, 0.2), (-0.2, 0.2, 0.02), (-3.0, 3.0, 0.3)),
+        max_return=500.0,
+    ),
+    "MountainCar-v0": dict(
+        obs_names=("position", "velocity"),
+        action_names=("accelerate_left", "dont_accelerate", "accelerate_right"),
+        ranges=((-1.2, 0.6, 0.05), (-0.07, 0.07, 0.0025)),
+        max_return=None,
+    ),
+    "Acrobot-v1": dict(
+        obs_names=(
+            "cos_theta1",
+            "sin_theta1",
+            "cos_theta2",
+            "sin_theta2",
+            "angular_velocity_theta1",
+            "angular_velocity_theta2",
+        ),
+        action_names=("negative_torque", "no_torque", "positive_torque"),
+        ranges=(  # cos/sin without the bounds +-1, where a predicate never (or always) holds
+            (-0.9, 0.9, 0.1),
+            (-0.9, 0.9, 0.1),
+            (-0.9, 0.9, 0.1),
+            (-0.9, 0.9, 0.1),
+            (-12.0, 12.0, 1.0),
+            (-28.0, 28.0, 2.0),
+        ),
+        max_return=None,
+    ),
+    "LunarLander-v3": dict(
+        obs_names=(
+            "x",
+            "y",
+            "vx",
+            "vy",
+            "angle",
+            "angular_velocity",
+            "left_leg_contact",
+            "right_leg_contact",
+        ),
+        action_names=("noop", "fire_left", "fire_main", "fire_right"),
+        # Covering the 1st to 99th percentiles of the states Gymnasium's heuristic lander
+        # visits, on steps fine enough for control.
+        ranges=(
+            (-1.0, 1.0, 0.05),
+            (-0.1, 1.5, 0.05),
+            (-1.0, 1.0, 0.05),
+            (-1.5, 0.5, 0.05),
+            (-0.5, 0.5, 0.02),
+            (-1.0, 1.0, 0.05),
+            (0.5, 0.5, 1.0),
+            (0.5, 0.5, 1.0),
+        ),
+        max_return=None,
+    ),
+}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Everything the language, the engine and the operators need to know of a task.
+
+    Attributes:
+        id: the Gymnasium id, e.g. ``"CartPole-v1"`` or ``"my_envs:MyCar-v0"`` (for a
+            callable task, its name).
+        obs_dim: number of state variables.
+        n_actions: number of discrete actions.
+        obs_low, obs_high: observation bounds (may be infinite).
+        obs_names, action_names: documented names, or ``None`` for ``s[i]`` / integers only.
+        reward_threshold: the "solved" mark from the Gymnasium spec, or ``None``.
+        max_episode_steps: the time limit, or ``None``.
+        max_return: the best possible return where one is known (CartPole-v1: 500).
+        ranges: per variable ``(low, high, step)`` of its useful range, or ``None``.
+        env_kwargs: keyword arguments for ``gymnasium.make``, as sorted ``(key, value)``
+            pairs.
+        factory: for a callable task, the zero-argument callable that makes the env.
+        fps: steps per second of simulated time, where the env's metadata says
+            (``render_fps``), else ``None``.
+        finite_observations: whether observations are never NaN: ``True`` for the tasks
+            above (their documentation and physics give finite numbers) and for any
+            ``Box`` with finite bounds; ``get_task(..., finite_observations=False)``
+            opts a task out. With it, :func:`~basil_gp.language.verify` and
+            :func:`~basil_gp.simplify` read a failed predicate as its complement.
+
+    Example:
+        >>> spec = get_task("CartPole-v1")
+        >>> spec.obs_dim, spec.n_actions, spec.max_episode_steps
+        (4, 2, 500)
+        >>> spec.obs_names[2], spec.action_names[1]
+        ('pole_angle', 'push_right')
+        >>> spec.finite_observations
+        True
+    """
+
+    id: str
+    obs_dim: int
+    n_actions: int
+    obs_low: tuple[float, ...]
+    obs_high: tuple[float, ...]
+    obs_names: tuple[str, ...] | None = None
+    action_names: tuple[str, ...] | None = None
+    reward_threshold: float | None = None
+    max_episode_steps: int | None = None
+    max_return: float | None = None
+    ranges: tuple[tuple[float, float, float], ...] | None = None
+    env_kwargs: tuple[tuple[str, Any], ...] = field(default=(), hash=False)
+    factory: Callable[[], Any] | None = field(default=None, hash=False)
+    fps: float | None = None
+    finite_observations: bool = False
+
+    @property
+    def is_custom(self) -> bool:
+        """Whether the env is not exactly a registered id as registered (keyword
+        arguments, a callable): such a task never runs on a native kernel."""
+        return self.factory is not None or bool(self.env_kwargs)
+
+    def make_env(self, *, max_episode_steps: int | None = None, render_mode: str | None = None):
+        """A new environment of this task (a Gymnasium ``Env``).
+
+        Args:
+            max_episode_steps: a time limit replacing the task's own.
+            render_mode: passed to ``gymnasium.make`` (a callable task's env must have
+                been made with it).
+
+        Example:
+            >>> env = get_task("CartPole-v1").make_env(max_episode_steps=10)
+            >>> env.spec.max_episode_steps
+            10
+        """
+        import gymnasium as gym
+
+        if self.factory is None:
+            kwargs = dict(self.env_kwargs)
+            limit = max_episode_steps or self.max_episode_steps  # get_task's limit too
+            if limit is not None:
+                kwargs["max_episode_steps"] = int(limit)
+            if render_mode is None:
+                return gym.make(self.id, **kwargs)
+            try:
+                return gym.make(self.id, render_mode=render_mode, **kwargs)
+            except TypeError as exc:
+                if "render_mode" not in str(exc):
+                    raise
+                raise TaskError(
+                    f"{self.id} cannot be drawn: its env takes no render_mode argument; "
+                    f"give its __init__ a render_mode and return {render_mode} frames "
+                    "from render()"
+                ) from None
+        env = _call_factory(self.factory, self.id)
+        if render_mode is not None and getattr(env, "render_mode", None) != render_mode:
+            env.close()
+            raise TaskError(
+                f"{self.id} was made without render_mode={render_mode!r}; make the env "
+                f"with it in your callable to draw it"
+            )
+        limit = max_episode_steps or self.max_episode_steps
+        if limit is not None and _time_limit_of(env) != limit:
+            env = gym.wrappers.TimeLimit(env, max_episode_steps=int(limit))
+        return env
+
+    def time_limit(self) -> int:
+        """The steps after which an episode is truncated; a :class:`TaskError` that says
+        how to give one when the task has none (an episode might never end).
+
+        Example:
+            >>> get_task("CartPole-v1", max_episode_steps=200).time_limit()
+            200
+        """
+        if self.max_episode_steps is None:
+            raise TaskError(
+                f"{self.id} has no time limit, so an episode may never end; register it "
+                "with max_episode_steps=..., wrap it in gymnasium.wrappers.TimeLimit, or "
+                "give max_episode_steps to get_task"
+            )
+        return int(self.max_episode_steps)
+
+    def variable_name(self, dim: int) -> str:
+        """The documented name of variable ``dim``, else ``s[dim]``."""
+        if self.obs_names is not None and 0 <= dim < len(self.obs_names):
+            return self.obs_names[dim]
+        return f"s[{dim}]"
+
+    def action_name(self, action: int) -> str:
+        """The documented name of ``action``, else the integer as text."""
+        if self.action_names is not None and 0 <= action < len(self.action_names):
+            return self.action_names[action]
+        return str(action)
+
+
+def get_task(
+    task: str | TaskSpec | Callable[[], Any],
+    *,
+    env_kwargs: Mapping[str, Any] | None = None,
+    obs_names: Sequence[str] | None = None,
+    action_names: Sequence[str] | None = None,
+    max_episode_steps: int | None = None,
+    name: str | None = None,
+    finite_observations: bool | None = None,
+) -> TaskSpec:
+    """The :class:`TaskSpec` of a task; a spec passes through (with any overrides).
+
+    Args:
+        task: a Gymnasium id, a module-qualified id (``"my_envs:MyCar-v0"``: the module
+            is imported first, as ``gymnasium.make`` does), a spec, or a zero-argument
+            callable that returns an env.
+        env_kwargs: keyword arguments for ``gymnasium.make`` (``{"enable_wind": True}``).
+        obs_names: the names a policy may use for the state variables (replacing the
+            documented ones).
+        action_names: the names a policy may use for the actions (likewise).
+        max_episode_steps: the time limit (a callable task's env without one needs it).
+        name: a callable task's name in messages and reports.
+        finite_observations: whether the observations are never NaN (default: the
+            documented tasks, and any ``Box`` with finite bounds).
+
+    Raises:
+        TaskError: an unknown id (with close matches), a module that cannot be
+            imported, or spaces basil-gp does not support (it needs a flat ``Box``
+            observation and a ``Discrete`` action space numbered from 0).
+
+    Example:
+        >>> get_task("MountainCar-v0").reward_threshold
+        -110.0
+        >>> spec = get_task("CartPole-v1", action_names=["left", "right"])
+        >>> spec.action_name(1), spec.obs_names[0]
+        ('right', 'cart_position')
+    """
+    if isinstance(task, TaskSpec):
+        spec = task
+    elif isinstance(task, str):
+        kwargs = _check_kwargs(env_kwargs)
+        spec = _spec_for(task) if not kwargs else _spec_with_kwargs(task, kwargs)
+    elif callable(task):
+        spec = _spec_for_factory(task, name, max_episode_steps)
+    else:
+        raise TaskError(
+            "a task is a Gymnasium id such as 'CartPole-v1', 'module:Env-v0' or a "
+            f"callable that returns an env, got {task!r}"
+        )
+    changes: dict[str, Any] = {}
+    if env_kwargs and not isinstance(task, str):
+        raise TaskError("env_kwargs apply to a Gymnasium id, not to a spec or a callable")
+    if obs_names is not None:
+        changes["obs_names"] = _check_names(obs_names, spec.obs_dim, "state variable", spec.id)
+    if action_names is not None:
+        changes["action_names"] = _check_names(action_names, spec.n_actions, "action", spec.id)
+    if max_episode_steps is not None and spec.factory is None:
+        changes["max_episode_steps"] = _check_limit(max_episode_steps)
+    if finite_observations is not None:
+        changes["finite_observations"] = bool(finite_observations)
+    return replace(spec, **changes) if changes else spec
+
+
+@functools.cache
+def _spec_for(task_id: str) -> TaskSpec:
+    return _build_spec(task_id, ())
+
+
+_WITH_KWARGS: dict[str, TaskSpec] = {}
+
+
+def _spec_with_kwargs(task_id: str, env_kwargs: tuple[tuple[str, Any], ...]) -> TaskSpec:
+    key = repr((task_id, env_kwargs))  # values may be unhashable (lists, tables)
+    if key not in _WITH_KWARGS:
+        _WITH_KWARGS[key] = _build_spec(task_id, env_kwargs)
+    return _WITH_KWARGS[key]
+
+
+def _build_spec(task_id: str, env_kwargs: tuple[tuple[str, Any], ...]) -> TaskSpec:
+    import gymnasium as gym
+
+    gym_spec = registered_spec(task_id)
+    kwargs = dict(env_kwargs)
+    try:
+        env = gym.make(task_id, **kwargs)
+    except (ImportError, gym.error.DependencyNotInstalled) as exc:
+        # Gymnasium's DependencyNotInstalled is not an ImportError
+        raise TaskError(_missing_extra_message(task_id, exc)) from None
+    except TypeError as exc:
+        raise TaskError(f"cannot create {task_id!r} with {kwargs}: {exc}") from None
+    except Exception as exc:  # pragma: no cover - environment constructors vary
+        raise TaskError(f"cannot create {task_id!r}: {exc}") from None
+    try:
+        limit = kwargs.get("max_episode_steps", gym_spec.max_episode_steps)
+        return _spec_of_env(env, task_id, gym_spec.reward_threshold, limit, env_kwargs)
+    finally:
+        env.close()
+
+
+def _spec_for_factory(factory: Callable[[], Any], name: str | None, limit: int | None) -> TaskSpec:
+    task_id = name or getattr(factory, "__name__", None) or type(factory).__name__
+    if task_id == "<lambda>":
+        task_id = "custom-env"
+    env = _call_factory(factory, task_id)
+    try:
+        env_spec = getattr(env, "spec", None)
+        threshold = getattr(env_spec, "reward_threshold", None)
+        limit = _check_limit(limit) if limit is not None else _time_limit_of(env)
+        spec = _spec_of_env(env, task_id, threshold, limit, ())
+    finally:
+        env.close()
+    return replace(spec, factory=factory)
+
+
+def _call_factory(factory: Callable[[], Any], task_id: str):
+    try:
+        env = factory()
+    except Exception as exc:
+        raise TaskError(f"the callable for task {task_id!r} failed: {exc}") from None
+    if not (hasattr(env, "reset") and hasattr(env, "step") and hasattr(env, "action_space")):
+        raise TaskError(
+            f"the callable for task {task_id!r} returned {type(env).__name__}, not a "
+            "Gymnasium env (it needs reset, step, observation_space and action_space)"
+        )
+    return env
+
+
+def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
+    import gymnasium as gym
+
+    obs_space, act_space = env.observation_space, env.action_space
+    supported = (
+        "basil-gp supports a flat (1-D) Box observation space and a Discrete action "
+        "space numbered from 0"
+    )
+    if not isinstance(act_space, gym.spaces.Discrete):
+        raise TaskError(
+            f"{task_id} has a {act_space} action space; {supported} (a "
+            "gymnasium.ActionWrapper can map a few numbered actions onto its values)."
+        )
+    if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
+        raise TaskError(
+            f"{task_id} has a {obs_space} observation space; {supported} "
+            "(gymnasium.wrappers.FlattenObservation makes one of it)."
+        )
+    if int(act_space.start) != 0:
+        raise TaskError(
+            f"{task_id} numbers its actions from {act_space.start}; {supported} "
+            "(wrap it in a gymnasium.ActionWrapper that adds the offset)."
+        )
+    known = _KNOWN.get(task_id, {})
+    fps = getattr(env, "metadata", {}).get("render_fps")
+    return TaskSpec(
+        id=task_id,
+        obs_dim=int(obs_space.shape[0]),
+        n_actions=int(act_space.n),
+        obs_low=tuple(float(x) for x in obs_space.low),
+        obs_high=tuple(float(x) for x in obs_space.high),
+        obs_names=known.get("obs_names"),
+        action_names=known.get("action_names"),
+        reward_threshold=reward_threshold,
+        max_episode_steps=None if limit is None else int(limit),
+        max_return=known.get("max_return"),
+        ranges=known.get("ranges"),
+        env_kwargs=env_kwargs,
+        fps=float(fps) if isinstance(fps, (int, float)) and fps > 0 else None,
+        finite_observations=bool(known)
+        or bool(np.all(np.isfinite(obs_space.low)) and np.all(np.isfinite(obs_space.high))),
+    )
+
+
+def registered_spec(task_id: str):
+    """Gymnasium's ``EnvSpec`` of ``task_id``, importing the module of a
+    ``"module:Env-vN"`` id first (the module registers the env on import).
+
+    Example:
+        >>> registered_spec("CartPole-v1").max_episode_steps
+        500
+    """
+    import gymnasium as gym
+
+    module, _, env_name = task_id.rpartition(":")
+    if module:
+        before = set(gym.registry)
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise TaskError(
+                f"cannot import module {module!r} of task {task_id!r}: {exc}; the module "
+                "must be importable from the current directory or the Python path, and "
+                "register the env on import (gymnasium.register(...))"
+            ) from None
+        except Exception as exc:
+            raise TaskError(
+                f"importing module {module!r} of task {task_id!r} failed: {exc}"
+            ) from None
+        _REGISTERED_BY.setdefault(module, set()).update(set(gym.registry) - before)
+    try:
+        return gym.spec(env_name)
+    except Exception:
+        raise TaskError(_unknown_id_message(task_id, module, env_name)) from None
+
+
+# The ids each module-qualified task's module registered when it was imported.
+_REGISTERED_BY: dict[str, set[str]] = {}
+
+
+def _unknown_id_message(task_id: str, module: str, env_name: str) -> str:
+    """Why ``task_id`` is unknown, with close matches: for a module-qualified id, among
+    the ids its module registers."""
+    import gymnasium as gym
+
+    if not module:
+        close = difflib.get_close_matches(env_name, list(gym.registry), n=3, cutoff=0.5)
+        hint = f" Did you mean {', '.join(map(repr, close))}?" if close else ""
+        return (
+            f"unknown task id {task_id!r}.{hint} (An env of your own: give the module "
+            f"that registers it, as in 'my_envs:{env_name or 'MyEnv-v0'}'.)"
+        )
+    own = {i for i, s in gym.registry.items() if _entry_module(s.entry_point) == module}
+    own = sorted(own | _REGISTERED_BY.get(module, set()))  # type: ignore[assignment]
+    if not own:
+        return (
+            f"unknown task id {task_id!r}: module {module!r} was imported, but "
+            f"{env_name!r} is not registered (the module should call "
+            f"gymnasium.register({env_name!r}, entry_point=..., max_episode_steps=...) "
+            "on import)"
+        )
+    close = difflib.get_close_matches(env_name, own, n=3, cutoff=0.5)
+    if close:
+        hint = f"; did you mean {', '.join(repr(f'{module}:{c}') for c in close)}?"
+    else:
+        hint = f"; it registers {', '.join(repr(f'{module}:{c}') for c in own[:10])}"  # type: ignore[index]
+    return f"unknown task id {task_id!r}: module {module!r} does not register {env_name!r}{hint}"
+
+
+def _entry_module(entry_point) -> str | None:
+    """The module an ``EnvSpec.entry_point`` (``"pkg.mod:Class"`` or a callable) is in."""
+    if isinstance(entry_point, str):
+        return entry_point.partition(":")[0]
+    return getattr(entry_point, "__module__", None)
+
+
+def _time_limit_of(env) -> int | None:
+    """The time limit an env enforces: its spec's, else a ``TimeLimit`` wrapper's."""
+    limit = getattr(getattr(env, "spec", None), "max_episode_steps", None)
+    while limit is None and env is not None:
+        limit = getattr(env, "_max_episode_steps", None)
+        env = getattr(env, "env", None)
+    return None if limit is None else int(limit)
+
+
+def _check_limit(limit) -> int:
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        raise TaskError(f"max_episode_steps must be a whole number >= 1, got {limit!r}")
+    return limit
+
+
+def _check_kwargs(env_kwargs: Mapping[str, Any] | None) -> tuple[tuple[str, Any], ...]:
+    if env_kwargs is None:
+        return ()
+    if not isinstance(env_kwargs, Mapping) or not all(isinstance(k, str) for k in env_kwargs):
+        raise TaskError(
+            f"env_kwargs must map argument names to values, such as "
+            f'{{"enable_wind": true}}, got {env_kwargs!r}'
+        )
+    return tuple(sorted(env_kwargs.items()))
+
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_RESERVED = {"if", "elif", "else", "then", "and", "s"}
+
+
+def _check_names(names: Sequence[str], count: int, kind: str, task_id: str) -> tuple[str, ...]:
+    """``names`` as a tuple, if they can name ``count`` things in a policy."""
+    if isinstance(names, str):
+        names = [n.strip() for n in names.split(",")]
+    names = tuple(names)
+    if len(names) != count:
+        raise TaskError(
+            f"{task_id} has {count} {kind}s, but {len(names)} names were given: "
+            f"{', '.join(map(str, names))}"
+        )
+    for n in names:
+        if not isinstance(n, str) or not _NAME.match(n) or n in _RESERVED or keyword.iskeyword(n):
+            raise TaskError(
+                f"{n!r} cannot name a {kind}: a name is letters, digits and '_', starts "
+                f"with a letter or '_', and is not one of {', '.join(sorted(_RESERVED))}"
+            )
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise TaskError(f"{kind} names must differ; {', '.join(dup)} appears twice")
+    return names
+
+
+def _missing_extra_message(task_id: str, exc: Exception) -> str:
+    if "box2d" in str(exc).lower():
+        return (
+            f"{task_id} needs Box2D, which is not installed; install the box2d extra: "
+            'pip install "basil-gp[box2d]" (that is, gymnasium[box2d])'
+        )
+    return f"{task_id} needs a package that is not installed: {exc}"
+
+
+def threshold_sets(
+    task: str | TaskSpec, n: int = 21, *, seed: int = 0, episodes: int = 20
+) -> tuple[tuple[float, ...], ...]:
+    """Per state variable, the sorted values a predicate threshold may take.
+
+    Known tasks use their documented useful ranges; any other task the range of the
+    states short random rollouts visit (1st to 99th percentile, within the observation
+    bounds), as the first generation's policies do, or the bounds where a variable does
+    not move in them and they are finite and sensible. Values are evenly spaced on a
+    round step.
+
+    Example:
+        >>> sets = threshold_sets("CartPole-v1")
+        >>> -0.02 in sets[2], -0.3 in sets[3]
+        (True, True)
+    """
+    spec = get_task(task)
+    if spec.ranges is not None:
+        return tuple(_grid(lo, hi, step) for lo, hi, step in spec.ranges)
+    low = np.array(spec.obs_low, dtype=float)
+    high = np.array(spec.obs_high, dtype=float)
+    bounded = np.isfinite(low) & np.isfinite(high) & (high - low < 1e3)
+    seen_lo, seen_hi = _rollout_range(spec, seed=seed, episodes=episodes)
+    moves = seen_hi > seen_lo
+    low = np.where(moves, np.maximum(seen_lo, low), np.where(bounded, low, seen_lo))
+    high = np.where(moves, np.minimum(seen_hi, high), np.where(bounded, high, seen_hi))
+    sets = []
+    for lo, hi in zip(low, high):
+        step = _nice_step((hi - lo) / (n - 1)) if hi > lo else 1.0
+        sets.append(_grid(math.floor(lo / step) * step, math.ceil(hi / step) * step, step))
+    return tuple(sets)
+
+
+def _nice_step(raw: float) -> float:
+    exponent = math.floor(math.log10(raw))
+    for mantissa in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if mantissa * 10.0**exponent >= raw:
+            return mantissa * 10.0**exponent
+    return 10.0 ** (exponent + 1)  # pragma: no cover
+
+
+def _grid(lo: float, hi: float, step: float) -> tuple[float, ...]:
+    count = int(round((hi - lo) / step)) + 1
+    decimals = max(0, -math.floor(math.log10(step)) + 2)
+    values = {round(lo + i * step, decimals) + 0.0 for i in range(count)}
+    return tuple(sorted(values))
+
+
+def _rollout_range(spec: TaskSpec, *, seed: int, episodes: int) -> tuple[np.ndarray, np.ndarray]:
+    env = spec.make_env()
+    env.action_space.seed(seed)
+    states = []
+    try:
+        for i in range(episodes):
+            obs, _ = env.reset(seed=seed + i)
+            states.append(obs)
+            for _ in range(200):
+                obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+                states.append(obs)
+                if terminated or truncated:
+                    break
+    finally:
+        env.close()
+    seen = np.asarray(states, dtype=float)
+    return np.percentile(seen, 1, axis=0), np.percentile(seen, 99, axis=0)
+
+
+def check_policy_fits(policy, task: str | TaskSpec) -> None:
+    """Raise :class:`PolicyTaskError` unless every dimension and action of ``policy`` exist.
+
+    Example:
+        >>> from basil_gp.language.policy import Policy, Predicate, Rule
+        >>> bad = Policy([Rule((Predicate(7, ">", 0.0),), 1)])
+        >>> check_policy_fits(bad, "CartPole-v1")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        basil_gp.PolicyTaskError: rule 1 uses s[7], but CartPole-v1 has state ...
+    """
+    for problem in policy_task_problems(policy, task):
+        raise PolicyTaskError(problem)
+
+
+def policy_task_problems(policy, task: str | TaskSpec) -> list[str]:
+    """Every way ``policy`` does not fit ``task``, in words (empty when it fits).
+
+    Example:
+        >>> from basil_gp.language.policy import Policy, Predicate, Rule
+        >>> bad = Policy([Rule((Predicate(7, ">", 0.0),), 3)])
+        >>> for problem in policy_task_problems(bad, "CartPole-v1"):
+        ...     print(problem)
+        rule 1 uses s[7], but CartPole-v1 has state variables s[0] to s[3]
+        rule 1 picks action 3, but CartPole-v1 has actions 0 to 1
+    """
+    spec = get_task(task)
+    problems = []
+    for number, rule in enumerate(policy, start=1):
+        for pred in rule.predicates:
+            if pred.dim >= spec.obs_dim:
+                problems.append(
+                    f"rule {number} uses s[{pred.dim}], but {spec.id} has state variables "
+                    f"s[0] to s[{spec.obs_dim - 1}]"
+                )
+        if rule.action >= spec.n_actions:
+            problems.append(
+                f"rule {number} picks action {rule.action}, but {spec.id} has actions "
+                f"0 to {spec.n_actions - 1}"
+            )
+    if policy.fallback >= spec.n_actions:
+        problems.append(
+            f"the else action {policy.fallback} does not exist: {spec.id} has actions "
+            f"0 to {spec.n_actions - 1}"
+        )
+    return problems

@@ -1,0 +1,411 @@
+"""The native kernels compiled with Numba: one scalar loop per episode, no batch at all.
+
+The NumPy kernels step thousands of environments as whole arrays, so every step costs a
+fixed hundred-odd NumPy calls however few environments are still running; the last,
+longest episodes of a batch run almost alone at that price. Here each episode is a plain
+loop compiled to machine code, with the policy's decision inlined: the cost is the
+arithmetic of the step itself, whatever the episode lengths.
+
+The step functions transcribe the NumPy kernels operation for operation in the same
+float64 order (the NumPy kernels are in turn transcriptions of Gymnasium's), and compare
+as :meth:`Policy.act <basil_gp.Policy.act>` does: the float32 observation widened to
+float64 against the float64 threshold, NaN failing every predicate. Two details keep the
+bits exact:
+
+- ``x ** 2`` is the C library's ``pow`` (see :mod:`basil_gp.engine.exact`), which is
+  ``x * x`` except where that product's rounding error nears half a unit in the last
+  place. :func:`_square` computes the error exactly (Dekker's product) and calls ``pow``
+  only there, under glibc, whose ``pow`` is documented within 0.54 ULP (so it must round
+  to ``x * x`` when the error is below 0.45 ULP); with another C library it always calls
+  ``pow``. The exponent reaches the compiled code as a run-time argument, so that LLVM
+  cannot turn the call into ``x * x`` itself;
+- ``sin``/``cos`` are the C library's, as NumPy's are on the machines checked.
+
+:func:`jit_ready` checks both on the machine (once per process, against NumPy); where
+Numba is missing or a check fails, evaluation keeps to the NumPy kernels.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import platform
+
+import numpy as np
+
+from . import acrobot as ac
+from . import cartpole as cp
+from . import mountain_car as mc
+from .acrobot import AcrobotKernel
+from .arrays import CompiledPolicies
+from .cartpole import CartPoleKernel
+from .mountain_car import MountainCarKernel
+from .numpy_kernels import Rollout
+from .starts import start_states
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - numba is a dependency; kept optional at run time
+    numba = None  # type: ignore[assignment]
+
+TASK_CODES = {CartPoleKernel: 0, MountainCarKernel: 1, AcrobotKernel: 2}
+TWO = 2.0  # the exponent of pow, passed at run time (see the module docstring)
+SPLIT = 134217729.0  # 2**27 + 1: Veltkamp's split of a float64 into two 26-bit halves
+TWO_53 = 9007199254740992.0
+# glibc's pow is within 0.54 ULP (sysdeps/ieee754/dbl-64/e_pow.c), the fast path's premise
+SQUARE_FAST = platform.libc_ver()[0] == "glibc"
+
+
+def _njit(f):
+    return numba.njit(cache=True, nogil=True)(f) if numba is not None else f
+
+
+# ---------------------------------------------------------------------------- CartPole
+@_njit
+def _cartpole_step(s, force, obs):
+    x, x_dot, theta, theta_dot = s[0], s[1], s[2], s[3]
+    cos = math.cos(theta)
+    sin = math.sin(theta)
+    t = theta_dot * theta_dot
+    c2 = cos * cos
+    t = cp.POLEMASS_LENGTH * t
+    c2 = cp.MASSPOLE * c2
+    t = t * sin
+    t = force + t
+    t = t / cp.TOTAL_MASS
+    c2 = c2 / cp.TOTAL_MASS
+    c2 = 4.0 / 3.0 - c2
+    c2 = cp.LENGTH * c2
+    thetaacc = (cp.GRAVITY * sin - cos * t) / c2
+    xacc = t - cp.POLEMASS_LENGTH * thetaacc * cos / cp.TOTAL_MASS
+    x = x + cp.TAU * x_dot
+    x_dot = x_dot + cp.TAU * xacc
+    theta = theta + cp.TAU * theta_dot
+    theta_dot = theta_dot + cp.TAU * thetaacc
+    s[0], s[1], s[2], s[3] = x, x_dot, theta, theta_dot
+    for i in range(4):
+        obs[i] = s[i]
+    return abs(x) > cp.X_THRESHOLD or abs(theta) > cp.THETA_THRESHOLD
+
+
+# ------------------------------------------------------------------------- MountainCar
+@_njit
+def _mountain_car_step(s, push, obs):
+    position, velocity = s[0], s[1]
+    velocity = velocity + (push + math.cos(3.0 * position) * -mc.GRAVITY)
+    velocity = min(max(velocity, -mc.MAX_SPEED), mc.MAX_SPEED)
+    position = position + velocity
+    position = min(max(position, mc.MIN_POSITION), mc.MAX_POSITION)
+    if position == mc.MIN_POSITION and velocity < 0.0:
+        velocity = 0.0
+    s[0], s[1] = position, velocity
+    obs[0], obs[1] = position, velocity
+    return position >= mc.GOAL_POSITION and velocity >= mc.GOAL_VELOCITY
+
+
+# ----------------------------------------------------------------------------- Acrobot
+@_njit
+def _square(x, two):
+    """``pow(x, 2)`` of the C library, as cheaply as the premise above allows."""
+    p = x * x
+    if SQUARE_FAST and 1e-140 < abs(x) < 1e140:  # no overflow or underflow in the split
+        c = SPLIT * x
+        hi = c - (c - x)
+        lo = x - hi
+        err = ((hi * hi - p) + 2.0 * hi * lo) + lo * lo  # x * x - p, exactly
+        mantissa, _ = math.frexp(p)  # p = mantissa * 2**e, ULP(p) = 2**(e - 53)
+        if mantissa != 0.5 and abs(err) * mantissa * TWO_53 <= 0.45 * p:
+            return p
+    return x**two
+
+
+@_njit
+def _acrobot_dsdt(th1, th2, dth1, dth2, c2, s2, a, two):
+    d1 = ac.D1_A + ac.m2 * (ac.D1_B + ac.D1_C * c2) + ac.I1 + ac.I2
+    d2 = ac.m2 * (ac.D2_A + ac.D2_B * c2) + ac.I2
+    phi2 = ac.PHI2_K * math.cos(th1 + th2 - ac.HALF_PI)
+    phi1 = (
+        ac.PHI1_A * _square(dth2, two) * s2
+        - ac.PHI1_B * dth2 * dth1 * s2
+        + ac.PHI1_C * math.cos(th1 - ac.HALF_PI)
+        + phi2
+    )
+    dd2 = (a + d2 / d1 * phi1 - ac.DD2_A * _square(dth1, two) * s2 - phi2) / (
+        ac.DD2_DEN - _square(d2, two) / d1
+    )
+    dd1 = -(d2 * dd2 + phi1) / d1
+    return dd1, dd2
+
+
+@_njit
+def _wrap(x, m, big_m):
+    diff = big_m - m
+    while x > big_m:
+        x = x - diff
+    while x < m:
+        x = x + diff
+    return x
+
+
+@_njit
+def _acrobot_step(s, torque, obs, work, two):
+    y, k = work[4], work[:4]  # k: per stage dtheta1, dtheta2, ddtheta1, ddtheta2
+    c2, s2 = s[4], s[5]
+    for stage in range(4):
+        if stage == 0:
+            for i in range(4):
+                y[i] = s[i]
+        else:
+            h = ac.RK_DT if stage == 3 else ac.RK_DT2
+            for i in range(4):
+                y[i] = s[i] + h * k[stage - 1, i]
+            c2 = math.cos(y[1])
+            s2 = math.sin(y[1])
+        k[stage, 0], k[stage, 1] = y[2], y[3]
+        k[stage, 2], k[stage, 3] = _acrobot_dsdt(y[0], y[1], y[2], y[3], c2, s2, torque, two)
+    for i in range(4):
+        acc = k[0, i] + 2.0 * k[1, i]
+        acc = acc + 2.0 * k[2, i]
+        acc = acc + k[3, i]
+        s[i] = s[i] + ac.RK_DT6 * acc
+    s[0] = _wrap(s[0], -math.pi, math.pi)
+    s[1] = _wrap(s[1], -math.pi, math.pi)
+    s[2] = min(max(s[2], -ac.MAX_VEL_1), ac.MAX_VEL_1)
+    s[3] = min(max(s[3], -ac.MAX_VEL_2), ac.MAX_VEL_2)
+    c0 = math.cos(s[0])
+    s[4] = math.cos(s[1])
+    s[5] = math.sin(s[1])
+    obs[0], obs[1], obs[2], obs[3] = c0, math.sin(s[0]), s[4], s[5]
+    obs[4], obs[5] = s[2], s[3]
+    return -c0 - math.cos(s[1] + s[0]) > 1.0
+
+
+# -------------------------------------------------------------------------- the rollout
+@_njit
+def _decide(p, obs, dims, greater, thresholds, n_preds, n_rules):
+    """The firing rule of policy ``p`` on ``obs`` (``R``: the fallback)."""
+    for r in range(n_rules[p]):
+        fired = True
+        for m in range(n_preds[p, r]):
+            v = np.float64(obs[dims[p, r, m]])
+            if not (v > thresholds[p, r, m] if greater[p, r, m] else v < thresholds[p, r, m]):
+                fired = False
+                break
+        if fired:
+            return r
+    return dims.shape[1]
+
+
+@_njit
+def _rollout(
+    task, start, first_obs, n_ep, dims, greater, thresholds, n_preds, n_rules, values,
+    max_steps, details, lengths, terminated, state_sum, state_min, state_max, counts, two,
+):
+    """Every (policy, episode) item in turn, to its end; writes the output arrays."""
+    d = first_obs.shape[0]
+    s = np.empty(start.shape[0])
+    obs = np.empty(d, np.float32)
+    work = np.empty((5, 4))  # scratch rows of an Acrobot step
+    for item in range(lengths.shape[0]):
+        p, e = item // n_ep, item % n_ep
+        s[:] = start[:, e]
+        obs[:] = first_obs[:, e]
+        steps, term = 0, False
+        while steps < max_steps and not term:
+            r = _decide(p, obs, dims, greater, thresholds, n_preds, n_rules)
+            if details:
+                for i in range(d):
+                    state_sum[item, i] += obs[i]
+                    state_min[item, i] = min(state_min[item, i], obs[i])
+                    state_max[item, i] = max(state_max[item, i], obs[i])
+                counts[p, r] += 1
+            a = values[p, r]
+            # _step's dispatch, written out: calling _step (even inlined) made an Acrobot
+            # step 5-9 % slower here (2-core Xeon, 10 x 1,000 episodes of one policy)
+            if task == 0:
+                term = _cartpole_step(s, a, obs)
+            elif task == 1:
+                term = _mountain_car_step(s, a, obs)
+            else:
+                term = _acrobot_step(s, a, obs, work, two)
+            steps += 1
+        lengths[item] = steps
+        terminated[item] = term
+
+
+def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_steps: int,
+                *, details: bool = False):
+    """Run every policy on every seed's episode with the compiled kernel of ``kernel_cls``.
+
+    Same arguments and result as :func:`~basil_gp.engine.numpy_kernels.rollout_native` (no
+    ``capacity``: nothing is batched).
+
+    Example:
+        >>> from basil_gp.language.policy import Policy, Predicate, Rule
+        >>> from basil_gp.engine.arrays import compile_policies
+        >>> c = compile_policies([Policy([Rule((Predicate(2, ">", 0.0),), 1)], 0)])
+        >>> rollout_jit(CartPoleKernel, c, "CartPole-v1", [0, 1], 500).returns
+        array([[41., 51.]])
+    """
+    n_pol, n_ep = compiled.n_policies, len(seeds)
+    total, d = n_pol * n_ep, kernel_cls.obs_dim
+    raw, first_obs = start_states(task_id, seeds)
+    start = np.ascontiguousarray(kernel_cls.load(raw))
+    r_max = compiled.max_rules
+    values = kernel_cls.action_values()[compiled.action_table()].astype(np.float64)
+    n_preds = compiled.predicate_mask.sum(axis=2).astype(np.intp)
+    lengths = np.zeros(total, np.int64)
+    terminated = np.zeros(total, bool)
+    rows = total if details else 0
+    state_sum = np.zeros((rows, d))
+    state_min = np.full((rows, d), np.inf, np.float32)
+    state_max = np.full((rows, d), -np.inf, np.float32)
+    counts = np.zeros((n_pol if details else 0, r_max + 1), np.int64)
+    if total:
+        _rollout(
+            TASK_CODES[kernel_cls], start, np.ascontiguousarray(first_obs, np.float32), n_ep,
+            compiled.dims, compiled.is_greater, compiled.thresholds, n_preds,
+            compiled.n_rules.astype(np.intp), values, max_steps, details, lengths,
+            terminated, state_sum, state_min, state_max, counts, TWO,
+        )
+    shape = (n_pol, n_ep)
+    out = Rollout(returns=kernel_cls.returns(lengths, terminated).reshape(shape),
+                  lengths=lengths.reshape(shape))
+    if details:
+        out.state_sum = state_sum.reshape(shape + (d,))
+        out.state_min = state_min.reshape(shape + (d,))
+        out.state_max = state_max.reshape(shape + (d,))
+        out.rule_counts = counts
+    return out
+
+
+@_njit
+def _step(task, s, a, obs, work, two):
+    if task == 0:
+        return _cartpole_step(s, a, obs)
+    if task == 1:
+        return _mountain_car_step(s, a, obs)
+    return _acrobot_step(s, a, obs, work, two)
+
+
+@_njit
+def _branch_values(
+    task, start, first_obs, dims, greater, thresholds, n_preds, n_rules, values, chosen,
+    actions, max_steps, stride, rows_obs, rows_ep, rows_t, branch_len, branch_term, two,
+):
+    """Policy 0 on every episode; at every ``stride``-th step, each other action in turn,
+    then the policy to the end (a branch); the policy's own action scores the episode's
+    end. Writes one row per branch point; returns the number of rows."""
+    d, n_act = first_obs.shape[0], actions.shape[0]
+    s = np.empty(start.shape[0])
+    b = np.empty(start.shape[0])
+    obs = np.empty(d, np.float32)
+    bobs = np.empty(d, np.float32)
+    work = np.empty((5, 4))
+    own = np.empty(rows_t.shape[0], np.int64)
+    row = 0
+    for e in range(start.shape[1]):
+        s[:] = start[:, e]
+        obs[:] = first_obs[:, e]
+        steps, term, first_row = 0, False, row
+        while steps < max_steps and not term:
+            r = _decide(0, obs, dims, greater, thresholds, n_preds, n_rules)
+            if steps % stride == 0:
+                rows_obs[row, :] = obs
+                rows_ep[row], rows_t[row], own[row] = e, steps, chosen[0, r]
+                for j in range(n_act):
+                    if j == own[row]:
+                        continue
+                    b[:] = s
+                    bobs[:] = obs
+                    bterm = _step(task, b, actions[j], bobs, work, two)
+                    n = steps + 1
+                    while n < max_steps and not bterm:
+                        br = _decide(0, bobs, dims, greater, thresholds, n_preds, n_rules)
+                        bterm = _step(task, b, values[0, br], bobs, work, two)
+                        n += 1
+                    branch_len[row, j], branch_term[row, j] = n, bterm
+                row += 1
+            term = _step(task, s, values[0, r], obs, work, two)
+            steps += 1
+        for i in range(first_row, row):
+            branch_len[i, own[i]], branch_term[i, own[i]] = steps, term
+    return row
+
+
+def branch_values_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds,
+                      max_steps: int, stride: int = 1):
+    """The return of every action at the states one policy visits (exact: the tasks are
+    deterministic once reset).
+
+    Runs ``compiled``'s only policy on each seed's episode; at every ``stride``-th step
+    it tries each action once and follows the policy to the episode's end.
+
+    Returns:
+        ``(obs [N, D] float32, returns [N, A], episode [N], step [N])``: the observation at
+        each branch point and the episode's whole return had the policy taken action
+        ``a`` there (so ``returns[n, a] - returns[n, b]`` is the advantage of ``a``).
+
+    Example:
+        >>> from basil_gp.language.policy import Policy, Predicate, Rule
+        >>> from basil_gp.engine.arrays import compile_policies
+        >>> c = compile_policies([Policy([Rule((Predicate(2, ">", 0.0),), 1)], 0)])
+        >>> obs, q, ep, t = branch_values_jit(CartPoleKernel, c, "CartPole-v1", [0], 500)
+        >>> obs.shape, q.shape, q[0].tolist()  # it pushed left first and lasted 41 steps
+        ((41, 4), (41, 2), [41.0, 47.0])
+    """
+    if compiled.n_policies != 1:
+        raise ValueError(f"branch values take one policy, got {compiled.n_policies}")
+    raw, first_obs = start_states(task_id, seeds)
+    start = np.ascontiguousarray(kernel_cls.load(raw))
+    actions = kernel_cls.action_values().astype(np.float64)
+    table = compiled.action_table()  # [1, R + 1]: the action of each rule, then the fallback
+    values = actions[table]
+    cap = len(seeds) * (-(-max_steps // stride))
+    d, n_act = kernel_cls.obs_dim, len(actions)
+    rows_obs = np.empty((cap, d), np.float32)
+    rows_ep, rows_t = np.empty(cap, np.int64), np.empty(cap, np.int64)
+    branch_len, branch_term = np.empty((cap, n_act), np.int64), np.empty((cap, n_act), bool)
+    n = 0
+    if len(seeds):
+        n = _branch_values(
+            TASK_CODES[kernel_cls], start, np.ascontiguousarray(first_obs, np.float32),
+            compiled.dims, compiled.is_greater, compiled.thresholds,
+            compiled.predicate_mask.sum(axis=2).astype(np.intp),
+            compiled.n_rules.astype(np.intp), values, table.astype(np.intp),
+            actions, max_steps, stride,
+            rows_obs, rows_ep, rows_t, branch_len, branch_term, TWO,
+        )
+    q = kernel_cls.returns(branch_len[:n], branch_term[:n])
+    return rows_obs[:n], q, rows_ep[:n], rows_t[:n]
+
+
+@_njit
+def _math_sample(x, two, out):
+    for i in range(x.shape[0]):
+        out[0, i] = math.sin(x[i])
+        out[1, i] = math.cos(x[i])
+        out[2, i] = _square(x[i], two)
+
+
+@functools.lru_cache(maxsize=1)
+def jit_ready() -> bool:
+    """Whether the compiled kernels can run here and give NumPy's bits.
+
+    Numba must import, and its ``sin``, ``cos`` and ``x ** 2`` must give the bits of
+    Gymnasium's scalar calls (:func:`~basil_gp.engine.exact.exact_math`, itself checked
+    on the machine) on the sample :mod:`basil_gp.engine.exact` checks with.
+
+    Example:
+        >>> isinstance(jit_ready(), bool)
+        True
+    """
+    if numba is None:
+        return False
+    from .exact import _sample, exact_math
+
+    x, m = _sample(), exact_math()
+    out = np.empty((3, x.shape[0]))
+    _math_sample(x, TWO, out)
+    pairs = ((0, m.sin), (1, m.cos), (1, m.math_cos), (2, m.pow2))
+    return all(np.array_equal(out[row], f(x, np.empty_like(x))) for row, f in pairs)

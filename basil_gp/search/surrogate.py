@@ -1,0 +1,364 @@
+"""A surrogate fitness from action values, and a genetic search on it.
+
+:func:`~basil_gp.engine.branch_values` records, at states a policy ``π`` visits, the
+return each action would have led to. By the performance-difference lemma, a policy
+``π'`` that acts differently on those states gains, to first order, the sum of the
+advantages of its actions there: its return is estimated without a single env step,
+as array operations over the recorded states. :class:`Surrogate` computes that estimate
+(less λ · predicates) for any rule list; :func:`surrogate_search` runs BASIL's own
+operators (the toolbox's ``mutate`` and ``mate``) on it for many generations in a
+fraction of a second, and returns the best distinct policies it found, to be checked
+on real episodes (rollout-based policy iteration with the rule list as the learner).
+
+Example:
+    >>> from basil_gp import make_toolbox, parse
+    >>> from basil_gp.engine import branch_values
+    >>> tb = make_toolbox("CartPole-v1", seed=0)
+    >>> p = parse("if s[2] > 0 then 1 else 0")
+    >>> s = Surrogate(branch_values(p, "CartPole-v1", range(5)), p, lam=1.0)
+    >>> s.gain(p), s.fitness(p)
+    (0.0, -1.0)
+    >>> better = surrogate_search(p, s, tb, generations=10, population=50)[0]
+    >>> s.gain(better) > 50
+    True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..engine import BranchValues
+from ..language.policy import OPS, Policy, Predicate, Rule
+from .edits import _fires, _holds
+
+
+class Surrogate:
+    """The estimated gain in return of any policy over ``π``, on the states of one set of
+    branch values of ``π``.
+
+    ``gain(π') = mean over episodes of Σ weight · (Q[s, π'(s)] − V(s))`` over the
+    recorded states ``s`` where ``π'`` acts otherwise than ``π``, ``V(s)`` the return
+    of following ``π`` there (``BranchValues.follow``); ``fitness`` subtracts
+    λ · predicates. With actions held ``h`` steps (``BranchValues.hold``), each
+    advantage is divided by ``h``: it measures ``h`` changed decisions. The baseline is
+    ``π`` followed, not ``π``'s own action held: a policy that pulses an engine for a
+    step or two would otherwise look worse than any alternative held as long.
+
+    Args:
+        data: branch values of ``policy``.
+        policy: ``π``, the policy the states were visited by.
+        lam: λ, the penalty per predicate.
+    """
+
+    def __init__(self, data: BranchValues, policy: Policy, lam: float,
+                 max_change: float | None = None):
+        self.obs = np.asarray(data.obs, dtype=np.float64)  # compared as Policy.act compares
+        self.q = np.asarray(data.returns, dtype=np.float64)
+        self.lam = float(lam)
+        self.n_episodes = max(int(data.episodes), 1)
+        self.weight = data.weights() / max(int(data.hold), 1)
+        self._rows = np.arange(len(self.obs))
+        self._masks: dict[Predicate, np.ndarray] = {}
+        self.own = self.actions(policy)
+        if data.follow is not None:
+            self.q = self.q.copy()
+            self.q[self._rows, self.own] = np.asarray(data.follow, dtype=np.float64)
+        self._own_q = self.q[self._rows, self.own]
+        self.max_change = max_change
+
+    def actions(self, policy: Policy) -> np.ndarray:
+        """``[N]`` the action ``policy`` takes at each recorded state."""
+        out = np.full(len(self.obs), policy.fallback, dtype=np.int64)
+        decided = np.zeros(len(self.obs), dtype=bool)
+        for rule in policy:
+            fires = ~decided
+            for pred in rule.predicates:
+                fires &= self._mask(pred)
+            out[fires] = rule.action
+            decided |= fires
+        return out
+
+    def gain(self, policy: Policy) -> float:
+        """The estimated gain in mean return of ``policy`` over ``π``."""
+        gain = (self.q[self._rows, self.actions(policy)] - self._own_q) * self.weight
+        return float(gain.sum()) / self.n_episodes
+
+    def fitness(self, policy: Policy) -> float:
+        """The estimated gain less λ · predicates; ``-inf`` for a policy that acts
+        otherwise than ``π`` on more than ``max_change`` of the states (a first-order
+        estimate holds only for small changes)."""
+        if self.max_change is not None and self.changed(policy) > self.max_change:
+            return -np.inf
+        return self.gain(policy) - self.lam * policy.complexity
+
+    def changed(self, policy: Policy) -> float:
+        """The share of the recorded states where ``policy`` acts otherwise than ``π``."""
+        return float((self.actions(policy) != self.own).mean()) if len(self.own) else 0.0
+
+    def _mask(self, pred: Predicate) -> np.ndarray:
+        mask = self._masks.get(pred)
+        if mask is None:
+            mask = self._masks[pred] = _holds(pred, self.obs)
+        return mask
+
+
+def surrogate_search(
+    policy: Policy,
+    surrogate: Surrogate,
+    toolbox,
+    *,
+    starts: list[Policy] | None = None,
+    population: int = 200,
+    generations: int = 40,
+    elites: int = 20,
+    k: int = 8,
+) -> list[Policy]:
+    """The ``k`` best distinct policies a genetic search on ``surrogate`` finds.
+
+    The population starts from ``policy``, ``starts`` (archive elites, say) and their
+    mutants; each generation keeps the ``elites`` fittest by the surrogate and fills up
+    with children made by ``toolbox.mate`` and ``toolbox.mutate`` (so the search space,
+    rule budget and random stream are the toolbox's). Policies that act alike on every
+    recorded state count once, the one with fewer predicates first.
+
+    Returns:
+        Up to ``k`` policies, best surrogate fitness first, none acting as ``policy``
+        does on every recorded state, none outside the surrogate's trust radius.
+    """
+    rng = toolbox.rng
+    pool = [Policy(list(p), p.fallback) for p in [policy, *(starts or [])]]
+    while len(pool) < population:
+        (child,) = toolbox.mutate(toolbox.clone(rng.choice(pool[: 1 + len(starts or [])])))
+        pool.append(child)
+    scored: dict[bytes, tuple[float, Policy]] = {}
+
+    def score(candidates):
+        ranked = []
+        for p in candidates:
+            key = surrogate.actions(p).tobytes()
+            f = surrogate.fitness(p)
+            best = scored.get(key)
+            if best is None or f > best[0]:
+                scored[key] = (f, p)
+            ranked.append((f, p))
+        ranked.sort(key=lambda item: item[0], reverse=True)
+        return ranked
+
+    ranked = score(pool)
+    for _ in range(generations):
+        parents = [p for _, p in ranked[:elites]]
+        children: list[Policy] = []
+        while len(children) < population - len(parents):
+            a, b = rng.choice(parents), rng.choice(parents)
+            if rng.random() < 0.5:
+                child, _ = toolbox.mate(toolbox.clone(a), toolbox.clone(b))
+            else:
+                child = toolbox.clone(a)
+            (child,) = toolbox.mutate(child)
+            children.append(child)
+        ranked = score(children) + ranked[:elites]
+        ranked.sort(key=lambda item: item[0], reverse=True)
+    own = surrogate.actions(policy).tobytes()
+    best = sorted(
+        (item for key, item in scored.items() if key != own and item[0] > -np.inf),
+        key=lambda item: -item[0],
+    )
+    return [p for _, p in best[:k]]
+
+
+def insertions(
+    policy: Policy,
+    surrogate: Surrogate,
+    space,
+    *,
+    trust: Sequence[float] = (1.0,),
+    k: int = 8,
+) -> list[Policy]:
+    """The ``k`` best policies, by ``surrogate``'s fitness, made by inserting one rule
+    into ``policy``, for each trust radius in ``trust``.
+
+    The search is exhaustive over where the rule goes, its action and its condition
+    (one predicate, or two where ``space`` allows it, with the space's thresholds): a
+    rule inserted at position ``i`` changes the action only at the states no earlier
+    rule decides and its condition holds, so every candidate's gain is a sum of
+    advantages over a mask, and all conditions of a position and action are scored
+    by one matrix product. The random operators of :func:`surrogate_search` rarely
+    draw the one rule of thousands that brakes near the ground; this finds it.
+
+    Returns:
+        Up to ``k`` policies per radius that gain by the surrogate (best first), none
+        acting alike on every recorded state, none with more rules than ``space``
+        allows.
+    """
+    if len(policy) >= space.max_rules:
+        return []
+    obs, q, own = surrogate.obs, surrogate.q, surrogate.own
+    n, n_actions = q.shape
+    if n == 0:
+        return []
+    preds, masks = _predicate_masks(space, obs)
+    if not preds:
+        return []
+    m = masks.astype(np.float64)
+    adv = (q - surrogate._own_q[:, None]) * (surrogate.weight / surrogate.n_episodes)[:, None]
+    pairs = space.max_predicates >= 2
+    upper = np.triu(np.ones((len(preds), len(preds)), dtype=bool), 1) if pairs else None
+    open_ = ~np.zeros(n, dtype=bool)  # states no rule before the insertion point decides
+    found: list[tuple[float, float, int, tuple[Predicate, ...], int]] = []
+    for position in range(len(policy) + 1):
+        for action in range(n_actions):
+            changes = (open_ & (own != action)).astype(np.float64)
+            value = adv[:, action] * open_
+            gain1, share1 = m @ value - surrogate.lam, (m @ changes) / n
+            for i in np.flatnonzero(gain1 > 0):
+                found.append((gain1[i], share1[i], position, (preds[i],), action))
+            if pairs:
+                gain2 = (m * value) @ m.T - 2 * surrogate.lam
+                share2 = ((m * changes) @ m.T) / n
+                for radius in trust:  # the best pairs within each radius
+                    keep = upper & (gain2 > 0) & (share2 <= radius)
+                    best = np.argsort(-np.where(keep, gain2, -np.inf), axis=None)[: 2 * k]
+                    for a, b in zip(*np.unravel_index(best, gain2.shape)):
+                        if keep[a, b]:
+                            found.append((gain2[a, b], share2[a, b], position,
+                                          (preds[a], preds[b]), action))
+        if position < len(policy):
+            open_ = open_ & ~_fires(policy[position], obs)
+    found.sort(key=lambda item: -item[0])
+    out, seen = [], {surrogate.own.tobytes()}
+    for radius in trust:
+        taken = 0
+        for _, share, position, condition, action in found:
+            if share > radius:
+                continue
+            rules = list(policy)
+            rules.insert(position, Rule(condition, action))
+            candidate = Policy(rules, policy.fallback)
+            key = surrogate.actions(candidate).tobytes()
+            if key in seen:
+                continue
+            seen.add(key)
+            out.append(candidate)
+            taken += 1
+            if taken == k:
+                break
+    return out
+
+
+def _predicate_masks(space, obs: np.ndarray) -> tuple[list[Predicate], np.ndarray]:
+    """Every predicate ``space`` can build that splits the recorded states, and its
+    mask over them."""
+    preds, masks = [], []
+    for dim, values in enumerate(space.thresholds):
+        for threshold in values:
+            for op in OPS:
+                pred = Predicate(dim, op, float(threshold))
+                mask = _holds(pred, obs)
+                if mask.any() and not mask.all():
+                    preds.append(pred)
+                    masks.append(mask)
+    return preds, np.array(masks).reshape(len(masks), len(obs))
+
+
+def split(data: BranchValues, part: int, parts: int = 2) -> BranchValues:
+    """The points of every ``parts``-th episode of ``data``, from episode ``part`` on.
+
+    Example:
+        >>> from basil_gp import parse
+        >>> from basil_gp.engine import branch_values
+        >>> data = branch_values(parse("if s[2] > 0 then 1 else 0"), "CartPole-v1", range(4))
+        >>> half = split(data, 1)
+        >>> half.episodes, sorted(set(half.episode.tolist()))
+        (2, [1, 3])
+    """
+    keep = np.asarray(data.episode) % parts == part
+    return BranchValues(
+        obs=np.asarray(data.obs)[keep],
+        returns=np.asarray(data.returns)[keep],
+        episode=np.asarray(data.episode)[keep],
+        step=np.asarray(data.step)[keep],
+        episodes=len(range(part, data.episodes, parts)),
+        stride=data.stride,
+        weight=data.weights()[keep],
+        exact=data.exact,
+        hold=data.hold,
+        follow=None if data.follow is None else np.asarray(data.follow)[keep],
+    )
+
+
+TRUST = (0.02, 0.05, 0.1)  # shares of the recorded states a proposal may act otherwise on
+# ...for one-rule insertions, wider: on LunarLander-v3 the rule that turns a hovering
+# policy into one that lands half its episodes (bench/lunarlander_components.py, B2 on
+# B1+A: -5.55 to 100.67) acts otherwise on 14 % of the recorded states
+INSERT_TRUST = (0.05, 0.1, 0.2, 0.3)
+
+
+def iterate(
+    policy: Policy,
+    toolbox,
+    *,
+    key: int = 0,
+    episodes: int = 16,
+    race: int = 40,
+    trust: Sequence[float] = TRUST,
+    insert_trust: Sequence[float] = INSERT_TRUST,
+    proposals: int = 4,
+    significance: float = 1.5,
+):
+    """One round of rollout-based policy iteration from ``policy``, with the rule list
+    as the learner.
+
+    Record :func:`~basil_gp.engine.branch_values` on ``episodes`` fresh episodes (the
+    toolbox's ``branch_points`` and ``branch_hold``); on half of them, run
+    :func:`surrogate_search` once for each trust radius in ``trust`` (the most a
+    proposal may change of the recorded decisions: a first-order estimate holds only
+    near ``policy``), and :func:`insertions` with the radii ``insert_trust``; rank the
+    proposals by their surrogate fitness on the other half
+    (free of the search's own noise); race the ``proposals`` best that gain there
+    against ``policy`` on ``race`` fresh episodes, paired, and the leader on ``race``
+    more. The leader replaces ``policy`` only if its paired gain in fitness, less
+    ``significance`` standard errors, is above zero. Episodes come from
+    :func:`~basil_gp.search.evaluator.improve_seeds` (below 500,000).
+
+    Returns:
+        ``(policy, record)``: the better policy (its fitness from the race) or
+        ``policy`` itself, and ``dict(move="iterate", predicted, gain, accepted)``.
+    """
+    from ..engine import branch_values
+    from .edits import _set_fitness, _significant_best, branch_settings
+    from .evaluator import improve_seeds
+
+    lam = toolbox.evaluator.lam
+    branch, check = improve_seeds(toolbox.seed, 0, episodes, 2 * race, key=key)
+    data = branch_values(policy, toolbox.spec, branch, map=toolbox.map,
+                         **branch_settings(toolbox))
+    fit, held = split(data, 0), split(data, 1)
+    held_out = Surrogate(held, policy, lam)
+    found: dict[bytes, Policy] = {}
+    for radius in trust:
+        for p in surrogate_search(policy, Surrogate(fit, policy, lam, radius), toolbox):
+            found.setdefault(held_out.actions(p).tobytes(), p)
+    for p in insertions(policy, Surrogate(fit, policy, lam), toolbox.space, trust=insert_trust):
+        found.setdefault(held_out.actions(p).tobytes(), p)
+    ranked = sorted(found.values(), key=held_out.fitness, reverse=True)
+    pool = [p for p in ranked if held_out.fitness(p) > 0][:proposals]
+    record = dict(move="iterate", predicted=held_out.fitness(pool[0]) if pool else 0.0,
+                  gain=0.0, accepted=False)
+    if not pool:
+        return policy, record
+    returns, _ = toolbox.evaluator.returns([policy, *pool], check[:race], map=toolbox.map)
+    lead, _ = _significant_best([policy, *pool], returns, lam, 1.0)
+    if not lead:
+        return policy, record
+    more, _ = toolbox.evaluator.returns([policy, pool[lead - 1]], check[race:], map=toolbox.map)
+    pair = np.concatenate([returns[[0, lead]], more], axis=1)
+    pick, bound = _significant_best([policy, pool[lead - 1]], pair, lam, significance)
+    record["gain"] = bound
+    if not pick:
+        return policy, record
+    better = pool[lead - 1]
+    _set_fitness(better, pair[1], toolbox.evaluator)
+    record["accepted"] = True
+    return better, record

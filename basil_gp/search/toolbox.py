@@ -1,0 +1,476 @@
+"""``make_toolbox``: a ``deap.base.Toolbox`` with everything BASIL needs registered."""
+
+from __future__ import annotations
+
+import builtins
+import random
+from collections.abc import Callable, Iterable, Sequence
+
+import numpy as np
+from deap import base, tools
+
+from ..base.errors import ConfigError
+from ..base.tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
+from ..engine.rollouts import BACKENDS
+from ..language.policy import Policy
+from ..language.syntax import parse
+from .archive import MapElites
+from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
+from .edits import improve
+from .evaluator import (
+    Evaluator,
+    confirm_seeds,
+    distinct_fittest,
+    search_seeds,
+    validation_seeds,
+)
+from .operators import DEFAULT_WEIGHTS, MUTATIONS, SearchSpace, crossover, mutate, random_policy
+from .surrogate import iterate
+
+# Per-task defaults that make ``basil evolve ENV`` reach the benchmark targets; any of
+# them can be overridden by a keyword of make_toolbox.
+TASK_DEFAULTS: dict[str, dict] = {
+    # restart: a search that stalls one failure in 3,000 short of 500 (seed 7: 499.97
+    # after all 500 generations) starts again from random policies after 30 generations
+    # without progress; seeds 0-9 then all reach 500 (seed 7 in 49 generations), and the
+    # others stop at their target before any restart (bench/results/NOTES.md)
+    "CartPole-v1": dict(max_rules=2, lam=1.0, restart=30),
+    # restart (with a patience of 120, runner.DEFAULT_PATIENCE): 1 seed in 10 ended in a
+    # basin below -100 (seed 2, -103.47); restarting after 60 stalled generations every
+    # seed of 0-9 ends at -98.96 or -98.67, for about a fifth more time. A restart after
+    # 40 with a patience of 80 cut searches that would still have climbed (two seeds worse)
+    "MountainCar-v0": dict(
+        max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20, restart=60
+    ),
+    # horizon: good policies' episodes average about 80 steps, failing children's run to
+    # 500; cut at 200, a generation costs about a quarter less (README, Results)
+    "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50, horizon=200),
+    # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so more
+    # episodes, fewer validation episodes, room for a heuristic's rules.
+    "LunarLander-v3": dict(
+        max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
+    ),
+}
+# policy iteration's episodes: a stream of their own, apart from the edits' (keys 0..)
+ITERATE_KEY = 1 << 20
+# Cells along the mean |threshold| axis of the default archive: enough that the elites
+# bred from each generation are many distinct policies even with one or two rules.
+THRESHOLD_BINS = 40
+BASE_DEFAULTS = dict(
+    n_rules=None,
+    max_rules=5,
+    max_predicates=2,
+    init_rules=None,
+    lam=1.0,
+    episodes=5,
+    validation_episodes=1000,
+    confirm=0,
+    confirm_episodes=20,
+    horizon=0,
+    descriptor="structure",
+    bins=None,
+    n_thresholds=21,
+    thresholds=None,
+    mutation_weights=None,
+    tournsize=3,
+    chunk_size=0,
+    jobs=1,
+    max_batch=None,
+    target=None,
+    improve_every=0,
+    improve_stall=0,
+    stall_rounds=2,
+    restart=0,
+    iterate_every=0,
+    branch_points=None,
+    branch_hold=1,
+    branch_horizon=0,
+    backend="auto",
+)
+
+
+def task_defaults(task) -> dict:
+    """The default configuration for ``task``: the base defaults, those derived from
+    the task (:func:`derived_defaults`), then the task's own.
+
+    Example:
+        >>> defaults = task_defaults("CartPole-v1")
+        >>> sorted(defaults) == sorted(BASE_DEFAULTS), defaults["descriptor"]
+        (True, 'structure')
+        >>> task_defaults("LunarLander-v3")["branch_hold"]
+        15
+    """
+    spec = get_task(task)
+    return {**BASE_DEFAULTS, **derived_defaults(spec), **TASK_DEFAULTS.get(spec.id, {})}
+
+
+# A branched action is held this long (simulated seconds) before the policy takes over:
+# at 50 steps a second, one step's advantage is too small to learn from.
+HOLD_SECONDS = 0.3
+# ...and its value counts this long after: cheaper than the whole episode, and less noisy
+# where what follows is chaotic (LunarLander-v3: the same candidates gained 20-30 points
+# on real episodes, against 7-14 with whole-episode values)
+HORIZON_SECONDS = 1.2
+BRANCH_POINTS = 24  # branch points per episode, spread over it
+
+
+def derived_defaults(spec: TaskSpec) -> dict:
+    """The settings a task without a native kernel (any task a user brings) gets, by
+    one rule: search by policy iteration on action values every generation
+    (``iterate_every=1``), branching at ``BRANCH_POINTS`` points of each episode and
+    holding each action ``HOLD_SECONDS`` of simulated time (the env's ``render_fps``;
+    one step where it has none), each value counting ``HORIZON_SECONDS`` after it (the
+    whole episode where the env has no fps). Tasks with a native kernel keep the
+    genetic algorithm and edits they are tuned for.
+
+    Example:
+        >>> derived_defaults(get_task("CartPole-v1"))
+        {}
+        >>> derived_defaults(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}))
+        {'iterate_every': 1, 'branch_points': 24, 'branch_hold': 15, 'branch_horizon': 60}
+    """
+    from ..engine.rollouts import task_kernel
+
+    if task_kernel(spec) is not None:
+        return {}
+    hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
+    horizon = round(HORIZON_SECONDS * spec.fps) if spec.fps else 0
+    return dict(iterate_every=1, branch_points=BRANCH_POINTS, branch_hold=hold,
+                branch_horizon=horizon)
+
+
+def sel_tournament(individuals: Sequence[Policy], k: int, rng: random.Random, tournsize: int = 3):
+    """DEAP's tournament selection, drawing from ``rng`` instead of the global ``random``.
+
+    Example:
+        >>> population = [parse(f"if s[0] > {i} then 1 else 0") for i in range(5)]
+        >>> for i, p in enumerate(population):
+        ...     p.fitness.values = (float(i),)
+        >>> chosen = sel_tournament(population, 3, random.Random(0), tournsize=5)
+        >>> [p.fitness.values[0] for p in chosen]
+        [4.0, 3.0, 4.0]
+    """
+    chosen = []
+    for _ in range(k):
+        aspirants = [rng.choice(individuals) for _ in range(tournsize)]
+        chosen.append(max(aspirants, key=lambda ind: ind.fitness))
+    return chosen
+
+
+def make_toolbox(
+    task, *, seed: int | None = None, map: Callable | None = None, **config
+) -> base.Toolbox:
+    """A DEAP toolbox for evolving rule-list policies on ``task``.
+
+    Registered: ``individual``, ``population``, ``evaluate`` (one individual, DEAP style,
+    on fixed search episodes), ``evaluate_population`` (the whole population in one
+    batched call, on generation ``g``'s fresh episodes), ``validate``, ``mate``,
+    ``mutate``, ``select``, ``select_elites``, ``improve`` (advantage-guided edits of one
+    policy), ``iterate`` (a round of policy iteration on action values), ``map`` and
+    ``archive`` (a new :class:`MapElites` for the task). Also set:
+    ``rng`` (the one ``random.Random`` every operator draws from), ``space``, ``spec``,
+    ``config`` and ``target``.
+
+    Args:
+        task: a Gymnasium id (``"my_envs:MyCar-v0"`` imports ``my_envs`` first), a
+            :class:`TaskSpec` (:func:`~basil_gp.get_task` adds ``gymnasium.make``
+            keyword arguments and names) or a zero-argument callable returning an env.
+        seed: the run's seed; the same seed gives the same run, bit for bit.
+        map: a ``map``-like callable for evaluation chunks (default: the builtin).
+        **config: any key of :data:`BASE_DEFAULTS` (``n_rules``, ``max_rules``, ``lam``,
+            ``episodes``, ``descriptor`` ("structure", "behaviour" or a callable), ...).
+            ``confirm=k, confirm_episodes=e``: every generation, the ``k`` fittest
+            policies (newcomers and elites alike) are evaluated on ``e`` more episodes
+            before they meet the archive (for noisy tasks; 0 turns it off).
+            ``improve_every=k``: every ``k`` generations the best elite gets a round of
+            advantage-guided edits (:mod:`basil_gp.search.edits`; 0 turns it off).
+            ``improve_stall=k, stall_rounds=r``: after every ``k`` generations without
+            progress on validation, the best elite gets up to ``r`` rounds of edits.
+            ``restart=k``: after every ``k`` generations without progress, the search
+            starts again from random policies (see :func:`~basil_gp.search.algorithms.basil`).
+            ``iterate_every=k``: every ``k`` generations the best elite gets a round of
+            policy iteration on action values (:func:`basil_gp.search.surrogate.iterate`).
+            ``horizon=h``: the episodes that set fitness (``evaluate``,
+            ``evaluate_population``) end after ``h`` steps, a failing policy's early;
+            validation episodes keep the task's time limit (0: the task's limit).
+            ``branch_points=n, branch_hold=h, branch_horizon=t``: the action values
+            behind the edits and policy iteration branch at most ``n`` points of each
+            episode, hold each action ``h`` steps and count ``t`` steps after (0: to
+            the end; :func:`~basil_gp.engine.branch_values`: the tasks without a
+            native kernel branch by replay, at Gymnasium's speed).
+            ``chunk_size=c, jobs=j``: evaluations go to ``map`` as chunks of ``c``
+            policies, their episodes split too where that makes fewer than ``j``
+            jobs (a race, a validation); 0 and 1: all in one job.
+            ``backend="gymnasium"``: run even a task with a native kernel on
+            Gymnasium's own environments (the same returns, so the same archive).
+
+    Example:
+        >>> tb = make_toolbox("CartPole-v1", seed=0)
+        >>> pop = tb.population(n=10)
+        >>> tb.evaluate_population(pop, 1)
+        10
+        >>> archive = tb.archive()
+        >>> archive.update(pop) > 0
+        True
+    """
+    spec = get_task(task)
+    unknown = set(config) - set(BASE_DEFAULTS)
+    if unknown:
+        raise ConfigError(
+            f"unknown setting(s) {', '.join(sorted(unknown))}; "
+            f"allowed: {', '.join(sorted(BASE_DEFAULTS))}"
+        )
+    cfg = {**task_defaults(spec), **{k: v for k, v in config.items() if v is not None}}
+    seed = 0 if seed is None else int(seed)
+    _check_config(cfg)
+
+    thresholds = cfg["thresholds"] or threshold_sets(spec, n=cfg["n_thresholds"], seed=seed)
+    if len(thresholds) != spec.obs_dim:
+        raise ConfigError(f"thresholds has {len(thresholds)} sets; {spec.id} has {spec.obs_dim}")
+    space = SearchSpace(
+        thresholds=tuple(tuple(t) for t in thresholds),
+        n_actions=spec.n_actions,
+        n_rules=cfg["n_rules"],
+        max_rules=cfg["max_rules"],
+        max_predicates=cfg["max_predicates"],
+        init_rules=cfg["init_rules"],
+    )
+    descriptor, bins, ranges = _descriptor(spec, space, cfg)
+    evaluator = Evaluator(
+        task=spec,
+        lam=float(cfg["lam"]),
+        behaviour=bool(getattr(descriptor, "needs_behaviour", False)),
+        chunk_size=int(cfg["chunk_size"]),
+        jobs=int(cfg["jobs"]),
+        max_batch=cfg["max_batch"],
+        horizon=cfg["horizon"] or None,
+        backend=cfg["backend"],
+    )
+    rng = random.Random(seed)
+    weights = {**DEFAULT_WEIGHTS, **(cfg["mutation_weights"] or {})}
+
+    tb = base.Toolbox()
+    tb.rng, tb.space, tb.spec, tb.seed, tb.evaluator = rng, space, spec, seed, evaluator
+    tb.config = {**cfg, "thresholds": None, "seed": seed}
+    tb.target = cfg["target"] if cfg["target"] is not None else spec.max_return
+    tb.register("map", map if map is not None else builtins.map)
+    tb.register("individual", random_policy, rng, space)
+    tb.register("population", tools.initRepeat, list, tb.individual)
+    tb.register(
+        "evaluate", _evaluate_one, evaluator=evaluator, seeds=search_seeds(seed, 0, cfg["episodes"])
+    )
+    tb.register("evaluate_population", _evaluate_generation, toolbox=tb)
+    tb.register("validate", _validate, toolbox=tb)
+    tb.register("mate", crossover, rng=rng, space=space)
+    tb.register("mutate", mutate, rng=rng, space=space, weights=weights)
+    tb.register("select", sel_tournament, rng=rng, tournsize=cfg["tournsize"])
+    tb.register("select_elites", select_elites)
+    tb.register(
+        "archive",
+        MapElites,
+        descriptor=descriptor,
+        bins=bins,
+        ranges=ranges,
+        labels=getattr(descriptor, "labels", None),
+        qd_offset=_qd_offset(spec),
+        seed=seed,
+    )
+    tb.register("seed_population", _seed_population, toolbox=tb)
+    tb.register("improve", _improve_one, toolbox=tb)
+    tb.register("iterate", _iterate_one, toolbox=tb)
+    return tb
+
+
+def _check_config(cfg: dict) -> None:
+    def positive_int(key, minimum=1):
+        value = cfg[key]
+        if value is not None and (
+            isinstance(value, bool) or not isinstance(value, int) or value < minimum
+        ):
+            raise ConfigError(f"{key} must be an integer >= {minimum}, got {value!r}")
+
+    for key in (
+        "max_rules",
+        "max_predicates",
+        "episodes",
+        "validation_episodes",
+        "n_thresholds",
+        "tournsize",
+    ):
+        positive_int(key)
+    for key in ("n_rules", "init_rules", "max_batch"):
+        positive_int(key)
+    positive_int("chunk_size", 0)
+    positive_int("jobs")
+    positive_int("improve_every", 0)
+    positive_int("improve_stall", 0)
+    positive_int("stall_rounds")
+    positive_int("restart", 0)
+    positive_int("iterate_every", 0)
+    positive_int("confirm", 0)
+    positive_int("confirm_episodes")
+    positive_int("horizon", 0)
+    positive_int("branch_points")
+    positive_int("branch_hold")
+    positive_int("branch_horizon", 0)
+    if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
+        raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
+    if cfg["backend"] not in BACKENDS:
+        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {cfg['backend']!r}")
+    weights = cfg["mutation_weights"] or {}
+    bad = set(weights) - set(MUTATIONS)
+    if bad:
+        raise ConfigError(
+            f"unknown mutation(s) {', '.join(sorted(bad))}; allowed: {', '.join(MUTATIONS)}"
+        )
+    if not (
+        isinstance(cfg["descriptor"], str)
+        and cfg["descriptor"] in ("structure", "behaviour")
+        or callable(cfg["descriptor"])
+    ):
+        raise ConfigError(
+            f"descriptor must be 'structure' or 'behaviour' (or a callable), "
+            f"got {cfg['descriptor']!r}"
+        )
+
+
+def _descriptor(spec: TaskSpec, space: SearchSpace, cfg: dict):
+    kind = cfg["descriptor"]
+    if callable(kind):
+        bins = cfg["bins"]
+        if bins is None or not hasattr(kind, "ranges"):
+            raise ConfigError("a custom descriptor needs bins=... and a .ranges attribute")
+        return kind, tuple(bins), tuple(kind.ranges)
+    if kind == "behaviour":
+        dims = BEHAVIOUR_DIMS.get(spec.id, tuple(range(min(2, spec.obs_dim))))
+        labels = tuple(spec.variable_name(d) for d in dims)
+        ranges = tuple(_span(space.thresholds[d]) for d in dims)
+        bins = tuple(cfg["bins"] or (10,) * len(dims))
+        return BehaviourDescriptor(dims=dims, labels=labels), bins, ranges
+    top = max(abs(t) for values in space.thresholds for t in values) or 1.0
+    rule_bins = space.max_rules
+    bins = tuple(cfg["bins"] or (rule_bins, THRESHOLD_BINS))
+    ranges = ((0.5, space.max_rules + 0.5), (0.0, top))
+    return StructureDescriptor(), bins, ranges
+
+
+def _span(values: Sequence[float]) -> tuple[float, float]:
+    lo, hi = min(values), max(values)
+    return (lo, hi) if hi > lo else (lo - 1.0, hi + 1.0)
+
+
+def _qd_offset(spec: TaskSpec) -> float:
+    """The lowest return of the task where known (so QD scores are positive)."""
+    if spec.id in ("MountainCar-v0", "Acrobot-v1"):
+        return -float(spec.max_episode_steps)  # type: ignore[arg-type]
+    return 0.0
+
+
+def _evaluate_one(individual: Policy, *, evaluator: Evaluator, seeds) -> tuple[float]:
+    evaluator([individual], seeds, merge=False)
+    return individual.fitness.values
+
+
+def _evaluate_generation(population: Sequence[Policy], generation: int, *, toolbox) -> int:
+    """Generation ``generation``'s episodes for all; then ``confirm_episodes`` more for the
+    ``confirm`` fittest, so a policy lucky on a few episodes does not take an archive cell
+    and an elite's estimate sharpens fastest where it matters."""
+    cfg = toolbox.config
+    seeds = search_seeds(toolbox.seed, generation, cfg["episodes"])
+    n = toolbox.evaluator(population, seeds, map=toolbox.map, signatures=True)
+    if not cfg["confirm"] or not population:
+        return n
+    ranked = sorted(population, key=lambda p: p.fitness.values[0], reverse=True)
+    extra = confirm_seeds(toolbox.seed, generation, cfg["confirm_episodes"], exclude=seeds)
+    return n + toolbox.evaluator(ranked[: cfg["confirm"]], extra, map=toolbox.map)
+
+
+def _improve_one(policy: Policy, generation: int, *, toolbox, rounds: int = 1):
+    """``rounds`` rounds of advantage-guided edits of ``policy`` on generation
+    ``generation``'s own episodes (:func:`basil_gp.search.edits.improve`); the better policy,
+    or ``None`` if no edit was kept."""
+    better, log = improve(policy, toolbox, rounds, patience=rounds, key=generation)
+    if not any(r["accepted"] for r in log):
+        return None
+    return _described(better, generation, toolbox=toolbox)
+
+
+def _iterate_one(policy: Policy, generation: int, *, toolbox):
+    """One round of policy iteration on action values from ``policy``
+    (:func:`basil_gp.search.surrogate.iterate`, on generation ``generation``'s own episodes);
+    the better policy, or ``None``."""
+    better, record = iterate(policy, toolbox, key=ITERATE_KEY + generation)
+    return _described(better, generation, toolbox=toolbox) if record["accepted"] else None
+
+
+def _described(policy: Policy, generation: int, *, toolbox) -> Policy:
+    """``policy`` with the mean visited state a behavioural descriptor places it by,
+    from generation ``generation``'s episodes (as the population's), where the
+    evaluator records behaviour and the policy has none (its fitness came from a race
+    of returns alone)."""
+    if toolbox.evaluator.behaviour and policy.behaviour is None:
+        seeds = search_seeds(toolbox.seed, generation, toolbox.config["episodes"])
+        _, states = toolbox.evaluator.returns([policy], seeds, map=toolbox.map, behaviour=True)
+        policy.behaviour = tuple(float(v) for v in states[0])
+    return policy
+
+
+def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = None) -> np.ndarray:
+    """Mean return of each policy over the validation episodes (500,000 + i)."""
+    seeds = validation_seeds(episodes or toolbox.config["validation_episodes"])
+    returns, _ = toolbox.evaluator.returns(policies, seeds, map=toolbox.map)
+    return returns.mean(axis=1)
+
+
+def select_elites(archive: MapElites, k: int) -> list[Policy]:
+    """The ``k`` fittest elites, behavioural twins counted once.
+
+    Twins (same :func:`~basil_gp.search.evaluator.episode_signature` on a generation's
+    episodes) act alike: one has a rule that never fires, say, and the archive keeps it in
+    a cell of its own. Noise crowns the luckiest of such a family many times over, and
+    breeding from all of them would spend the elite slots on one behaviour. The fittest
+    twin is chosen; the others only fill slots that distinct behaviours leave empty.
+
+    Example:
+        >>> tb = make_toolbox("CartPole-v1", seed=0, max_rules=3)
+        >>> pop = [parse("if s[3] > 0 then 1 else 0"),
+        ...        parse("if s[3] > 0 then 1 elif s[0] > 9 then 0 else 0"),
+        ...        parse("if s[2] > 0 then 1 elif s[0] > 9 then 0 elif s[1] > 9 then 0 else 0")]
+        >>> tb.evaluate_population(pop, 1)
+        3
+        >>> archive = tb.archive()
+        >>> archive.update(pop)  # three cells: one, two and three rules
+        3
+        >>> [p.complexity for p in select_elites(archive, 2)]  # the twin of the first waits
+        [1, 3]
+        >>> [p.complexity for p in select_elites(archive, 3)]
+        [1, 3, 2]
+    """
+    return distinct_fittest(archive.top(len(archive)), k)
+
+
+def _seed_population(
+    seeds: Iterable[Policy | str], n: int, *, toolbox, mutants: float = 0.5
+) -> list[Policy]:
+    """A population of ``n``: the hand-written ``seeds`` (text or policies), mutants of
+    them for a ``mutants`` share, random policies for the rest."""
+    spec, space, rng = toolbox.spec, toolbox.space, toolbox.rng
+    originals = []
+    for item in seeds:
+        policy = parse(item, task=spec) if isinstance(item, str) else Policy(item, item.fallback)
+        check_policy_fits(policy, spec)
+        if not space.admits(policy):
+            raise ConfigError(
+                f"seed policy with {len(policy)} rules does not fit the search space "
+                f"({space.min_rules}..{space.max_rules} rules, at most "
+                f"{space.max_predicates} predicates per rule)"
+            )
+        originals.append(policy)
+    population = [toolbox.clone(p) for p in originals[:n]]
+    n_mutants = int(round(mutants * n)) if originals else 0
+    while len(population) < min(n, len(originals) + n_mutants):
+        (child,) = toolbox.mutate(toolbox.clone(rng.choice(originals)))
+        population.append(child)
+    while len(population) < n:
+        population.append(toolbox.individual())
+    return population
