@@ -269,7 +269,7 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="max_batch"):
         evaluate(p, "CartPole-v1", episodes=2, max_batch=0)
     for steps in (0, True, 2.5):
-        with pytest.raises(ValueError, match="max_steps must be a positive int"):
+        with pytest.raises(ValueError, match="max_steps must be an integer >= 1"):
             evaluate(p, "CartPole-v1", episodes=2, max_steps=steps)
     with pytest.raises(TypeError, match="Policy"):
         evaluate(["if s[0] > 0 then 1 else 0"], "CartPole-v1", episodes=1)

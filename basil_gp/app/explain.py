@@ -19,7 +19,7 @@ import numpy as np
 from ..base.checks import check_int
 from ..base.tasks import TaskSpec, check_policy_fits, get_task
 from ..language.policy import Policy, Rule
-from ..language.syntax import format_number
+from ..language.syntax import format_number, predicate_text
 from ..search.evaluator import TEST_SEED
 
 # -- one episode -----------------------------------------------------------------------
@@ -156,11 +156,7 @@ def rule_condition(rule: Rule, task: str | TaskSpec | None = None) -> str:
         'pole_angle > -0.02'
     """
     spec = get_task(task) if task is not None else None
-    return " and ".join(
-        f"{spec.variable_name(p.dim) if spec else f's[{p.dim}]'} {p.op} "
-        f"{format_number(p.threshold)}"
-        for p in rule.predicates
-    )
+    return " and ".join(predicate_text(p, spec) for p in rule.predicates)
 
 
 def trace(policy: Policy, task: str | TaskSpec, seed: int = 0, steps: int | None = None) -> Trace:

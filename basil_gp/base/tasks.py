@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from .checks import check_int
 from .errors import PolicyTaskError, TaskError
 
 # Variable and action names from Gymnasium's documentation, plus the useful range of
@@ -471,9 +472,7 @@ def _time_limit_of(env) -> int | None:
 
 
 def _check_limit(limit) -> int:
-    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
-        raise TaskError(f"max_episode_steps must be a whole number >= 1, got {limit!r}")
-    return limit
+    return check_int(limit, "max_episode_steps", error=TaskError)
 
 
 def _check_kwargs(env_kwargs: Mapping[str, Any] | None) -> tuple[tuple[str, Any], ...]:

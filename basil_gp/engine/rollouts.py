@@ -9,6 +9,7 @@ from typing import Literal, overload
 
 import numpy as np
 
+from ..base.checks import check_int
 from ..base.errors import BasilError, PolicyTaskError
 from ..base.tasks import TaskSpec, check_policy_fits, get_task
 from ..language.policy import Policy
@@ -166,9 +167,9 @@ def evaluate(
             raise PolicyTaskError(f"{where}{exc}") from None
     seeds = _resolve_seeds(episodes, seed, seeds)
     limit = _time_limit(spec)  # also checks that the id is registered
-    max_steps = limit if max_steps is None else _positive_int(max_steps, "max_steps")
+    max_steps = limit if max_steps is None else check_int(max_steps, "max_steps")
     if max_batch is not None:
-        _positive_int(max_batch, "max_batch")
+        check_int(max_batch, "max_batch")
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     compiled = compile_policies(policies)
@@ -299,12 +300,12 @@ def branch_values(
     """
     spec = get_task(task)
     check_policy_fits(policy, spec)
-    _positive_int(stride, "stride")
-    _positive_int(hold, "hold")
+    check_int(stride, "stride")
+    check_int(hold, "hold")
     if max_points is not None:
-        _positive_int(max_points, "max_points")
+        check_int(max_points, "max_points")
     if horizon is not None:
-        _positive_int(horizon, "horizon")
+        check_int(horizon, "horizon")
     if backend not in ("auto", "gymnasium"):
         raise ValueError(f"backend must be 'auto' or 'gymnasium', got {backend!r}")
     seeds = [operator.index(s) for s in seeds]
@@ -372,17 +373,6 @@ def _resolve_seeds(episodes, seed, seeds) -> list[int]:
         raise ValueError(f"episodes must be >= 0, got {episodes}")
     seed = operator.index(seed)
     return list(range(seed, seed + episodes))
-
-
-def _positive_int(value, name: str) -> int:
-    """``value`` as an int if it is a whole number >= 1 (not a bool), else a ValueError."""
-    if not isinstance(value, bool):
-        try:
-            if operator.index(value) >= 1:
-                return operator.index(value)
-        except TypeError:
-            pass
-    raise ValueError(f"{name} must be a positive int, got {value!r}")
 
 
 def task_kernel(spec: TaskSpec):

@@ -15,7 +15,7 @@ import json
 from ..base.errors import BasilError
 from ..base.tasks import TaskSpec, get_task
 from .policy import Policy, Predicate, Rule
-from .syntax import format_number, unparse
+from .syntax import format_number, predicate_text, unparse
 
 JSON_FORMAT = "basil-gp policy"
 JSON_SCHEMA = """\
@@ -155,17 +155,12 @@ def to_markdown(policy: Policy, task: str | TaskSpec | None = None) -> str:
     """
     spec = get_task(task) if task is not None else None
 
-    def var(dim):
-        return spec.variable_name(dim) if spec else f"s[{dim}]"
-
     def act(action):
         return spec.action_name(action) if spec else str(action)
 
     lines = []
     for i, rule in enumerate(policy, start=1):
-        cond = " and ".join(
-            f"`{var(p.dim)} {p.op} {format_number(p.threshold)}`" for p in rule.predicates
-        )
+        cond = " and ".join(f"`{predicate_text(p, spec)}`" for p in rule.predicates)
         lines.append(f"{i}. If {cond}, then **{act(rule.action)}**.")
     lines.append(f"{len(policy) + 1}. Otherwise, **{act(policy.fallback)}**.")
     return "\n".join(lines) + "\n"

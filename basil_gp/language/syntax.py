@@ -113,23 +113,32 @@ def unparse(policy: Policy, task: str | TaskSpec | None = None, names: bool = Fa
     """
     spec = get_task(task) if (task is not None and names) else None
 
-    def var(dim: int) -> str:
-        return spec.variable_name(dim) if spec is not None else f"s[{dim}]"
-
     def act(action: int) -> str:
         return spec.action_name(action) if spec is not None else str(action)
 
     lines = []
     for i, rule in enumerate(policy):
         keyword = "if" if i == 0 else "elif"
-        cond = " and ".join(
-            f"{var(p.dim)} {p.op} {format_number(p.threshold)}" for p in rule.predicates
-        )
+        cond = " and ".join(predicate_text(p, spec) for p in rule.predicates)
         lines.append(f"{keyword} {cond} then {act(rule.action)}")
     if not lines:
         raise ValueError("a policy needs at least one rule to be printed")
     lines.append(f"else {act(policy.fallback)}")
     return "\n".join(lines) + "\n"
+
+
+def predicate_text(predicate: Predicate, spec: TaskSpec | None = None) -> str:
+    """A predicate as the language writes it, with ``spec``'s variable names if given.
+
+    Example:
+        >>> from basil_gp import get_task
+        >>> predicate_text(Predicate(2, ">", -0.020))
+        's[2] > -0.02'
+        >>> predicate_text(Predicate(2, ">", -0.020), get_task("CartPole-v1"))
+        'pole_angle > -0.02'
+    """
+    name = spec.variable_name(predicate.dim) if spec is not None else f"s[{predicate.dim}]"
+    return f"{name} {predicate.op} {format_number(predicate.threshold)}"
 
 
 def format_number(value: float) -> str:

@@ -46,7 +46,7 @@ from ..base.errors import PolicySyntaxError, PolicyTaskError
 from ..base.tasks import TaskSpec, get_task, policy_task_problems
 from ..base.text import plural
 from .policy import Policy, Predicate, Rule
-from .syntax import format_number, parse, unparse
+from .syntax import parse, predicate_text, unparse
 
 __all__ = ["KINDS", "Lint", "VerifyReport", "lints", "simplify", "verify"]
 
@@ -318,7 +318,8 @@ def _nan_safe_lints(policy: Policy) -> list[Lint]:
                 Lint(
                     number,
                     "never-holds",
-                    f"never holds: {_text(low)} and {_text(high)} cannot both be true",
+                    f"never holds: {predicate_text(low)} and {predicate_text(high)} cannot "
+                    "both be true",
                 )
             )
             dead.add(i)
@@ -377,8 +378,8 @@ def _finite_lints(policy: Policy, found: list[Lint]) -> list[Lint]:
                 keep.append(pred)
         for k, pred in implied:
             new.append(Lint(number, "implied-by-earlier",
-                            f"predicate {_text(pred)} always holds here: the earlier rules "
-                            "failing imply it", k))
+                            f"predicate {predicate_text(pred)} always holds here: the earlier "
+                            "rules failing imply it", k))
         if not keep and number > 1:
             new.append(Lint(number, "always-fires",
                             f"always fires once reached (the earlier rules failing imply "
@@ -550,7 +551,8 @@ def _predicate_lints(rule: Rule, number: int) -> list[Lint]:
     for k, pred in enumerate(rule.predicates):
         if pred in rule.predicates[:k]:
             found.append(
-                Lint(number, "duplicate-predicate", f"duplicate predicate {_text(pred)}", k + 1)
+                Lint(number, "duplicate-predicate", f"duplicate predicate {predicate_text(pred)}",
+                     k + 1)
             )
             continue
         strong = rule.predicates[best[(pred.dim, pred.op)]]
@@ -559,7 +561,7 @@ def _predicate_lints(rule: Rule, number: int) -> list[Lint]:
                 Lint(
                     number,
                     "implied-predicate",
-                    f"predicate {_text(pred)} is implied by {_text(strong)}",
+                    f"predicate {predicate_text(pred)} is implied by {predicate_text(strong)}",
                     k + 1,
                 )
             )
@@ -620,5 +622,4 @@ def _trailing_fallback_lints(policy: Policy, dead: set[int]) -> list[Lint]:
     ]
 
 
-def _text(pred: Predicate) -> str:
-    return f"s[{pred.dim}] {pred.op} {format_number(pred.threshold)}"
+
