@@ -63,7 +63,8 @@ class ElitistPopulation:
     and the new population, a (μ + λ) scheme), with no descriptor and no cells.
 
     It answers what :func:`basil_gp.search.algorithms.basil` and ``select_final`` ask of an
-    archive (``update``, ``best``, ``top``, ``len``, ``stats``), so the loop is the same.
+    archive (``update``, ``best_elite``, ``top``, ``len``, ``stats``), so the loop is the
+    same.
     A policy offered again after re-evaluation replaces its old entry, as in the archive.
     """
 
@@ -88,7 +89,7 @@ class ElitistPopulation:
         return sum(elite.key() in fresh for elite in self._elites)
 
     @property
-    def best(self):
+    def best_elite(self):
         return self._elites[0] if self._elites else None
 
     def top(self, k: int) -> list:
@@ -100,11 +101,15 @@ class ElitistPopulation:
     def __iter__(self):
         return iter(self._elites)
 
+    @property
     def stats(self) -> ArchiveStats:
+        """Count, best and mean fitness; no grid, so no coverage or QD score (``nan``)."""
         values = np.array([e.fitness.values[0] for e in self._elites], dtype=float)
         if values.size == 0:
-            return ArchiveStats(0, 0.0, 0.0, math.nan, math.nan)
-        return ArchiveStats(int(values.size), math.nan, math.nan, values.max(), values.mean())
+            return ArchiveStats(0, math.nan, math.nan, math.nan, math.nan, math.nan)
+        return ArchiveStats(
+            int(values.size), math.nan, math.nan, math.nan, values.max(), values.mean()
+        )
 
 
 def run(

@@ -132,7 +132,7 @@ def basil_defaults(task: str) -> dict:
                 "toolbox": task_defaults(task),
                 "run": run,
                 "patience": _default_patience(get_task(task)),
-                "archive_bins": list(archive.bins),
+                "archive_bins": list(archive.dims),
             },
             default=repr,
         )

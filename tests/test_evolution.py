@@ -105,7 +105,7 @@ def test_twins_share_a_signature_and_count_once_among_the_elites():
     returns = bg.evaluate(population[:2], "Acrobot-v1", seeds=search_seeds(0, 1, 5))
     assert (returns[0] == returns[1]).all()
 
-    archive = bg.MapElites(descriptor=lambda p: (p.slot,), bins=(6,), ranges=((-0.5, 5.5),))
+    archive = bg.MapElites(descriptor=lambda p: (p.slot,), dims=(6,), ranges=((-0.5, 5.5),))
     for i, p in enumerate(population):  # a cell each, the twins fitter than the rest
         p.slot, p.fitness.values = i, (float(10 - i),)
     assert archive.update(population) == 6
@@ -174,8 +174,8 @@ def test_archive_works_with_statistics_and_hall_of_fame_in_basil():
     archive, log = bg.algorithms.basil(tb.population(n=30), tb, ngen=3, cxpb=0.5,
                                        mutpb=0.9, n_elites=8, stats=stats, halloffame=hof,
                                        verbose=False, target=float("inf"))
-    assert "max" in log.header and log[-1]["max"] == archive.best.fitness.values[0]
-    assert hof[0] == archive.best
+    assert "max" in log.header and log[-1]["max"] == archive.best_elite.fitness.values[0]
+    assert hof[0] == archive.best_elite
     for key in ("gen", "nevals", "archive", "best", "return", "rules", "predicates", "val"):
         assert key in log[0]
 

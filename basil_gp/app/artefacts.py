@@ -79,8 +79,8 @@ def write_artefacts(result: RunResult) -> None:
     write_atomic(out / "best.basil", unparse(result.best))
     result.archive.save(out / "archive.json")
     write_atomic(out / "logbook.csv", logbook_csv(result.logbook))
-    plots.archive_heatmap(result.archive, out / "archive.png", title=f"{spec.id} archive")
-    plots.progress(result.logbook, out / "progress.png", title=f"{spec.id} progress")
+    plots.archive_heatmap(result.archive, path=out / "archive.png", title=f"{spec.id} archive")
+    plots.progress(result.logbook, path=out / "progress.png", title=f"{spec.id} progress")
     write_atomic(out / "report.md", report_markdown(result))
 
 
@@ -193,7 +193,7 @@ def report_markdown(result: RunResult) -> str:
 | generations | {result.generations} |
 | advantage-guided edits | {_edits_line(result.edits)} |
 | search wall time | {result.wall_time:.1f} s |
-| archive | {len(result.archive)} elites, coverage {result.archive.stats().coverage:.0%} |
+| archive | {len(result.archive)} elites, coverage {result.archive.stats.coverage:.0%} |
 | reward threshold | {spec.reward_threshold} |
 
 ## Best policy

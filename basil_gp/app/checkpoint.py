@@ -151,17 +151,20 @@ def archive_from_data(data: Any, empty: MapElites) -> MapElites:
     """Fill ``empty`` (a new archive of the run's toolbox) with the elites of ``data``."""
     if not isinstance(data, dict) or not isinstance(data.get("elites"), list):
         raise CheckpointError("the archive needs a list of elites")
-    if list(data.get("bins", ())) != list(empty.bins):
-        raise CheckpointError(f"the archive's grid {data.get('bins')} is not the run's")
+    dims = data["dims"] if "dims" in data else data.get("bins")  # "bins" in format 1
+    if not isinstance(dims, list) or dims != list(empty.dims):
+        raise CheckpointError(f"the archive's grid {dims} is not the run's")
     for entry in data["elites"]:
         elite = policy_from_data(entry)
         if not elite.fitness.valid or "cell" not in entry:
             raise CheckpointError("an elite needs its fitness and cell")
-        if len(elite.cell) != len(empty.bins) or any(
-            not 0 <= c < n for c, n in zip(elite.cell, empty.bins)
+        if not math.isfinite(elite.fitness.values[0]):
+            raise CheckpointError(f"an elite's fitness is {elite.fitness.values[0]}")
+        if len(elite.cell) != len(empty.dims) or any(
+            not 0 <= c < n for c, n in zip(elite.cell, empty.dims)
         ):
             raise CheckpointError(f"cell {list(elite.cell)} is outside the archive's grid")
-        empty._elites[elite.cell] = elite
+        empty._put(elite)
     empty._rng.setstate(rng_from_data(data.get("rng")))
     return empty
 

@@ -198,7 +198,7 @@ def basil(
         >>> tb = make_toolbox("CartPole-v1", seed=1)
         >>> archive, log = basil(tb.population(n=50), tb, cxpb=0.5, mutpb=0.5, ngen=20,
         ...                      verbose=False)
-        >>> archive.best.mean_return > 100
+        >>> archive.best_elite.mean_return > 100
         True
     """
     settings = toolbox.config
@@ -232,7 +232,7 @@ def basil(
         # Evaluate the whole population in one batched call, then offer it to the archive.
         nevals = toolbox.evaluate_population(population, gen)
         archive.update(population)
-        leader = archive.best
+        leader = archive.best_elite
         assert leader is not None  # the archive holds the population
         better = None
         if improve_every and gen % improve_every == 0:
@@ -247,7 +247,7 @@ def basil(
             halloffame.update(archive)
 
         # Early stop on validation episodes, never on the search episodes.
-        best = archive.best
+        best = archive.best_elite
         assert best is not None  # the archive holds the population
         val = _validation_mean(toolbox, best, validated)
         score = val - lam * best.complexity
@@ -266,7 +266,7 @@ def basil(
             gen=gen,
             nevals=nevals,
             archive=len(archive),
-            mean=archive.stats().obj_mean,
+            mean=archive.stats.obj_mean,
             best=best.fitness.values[0],
             rules=len(best),
             predicates=best.complexity,

@@ -269,10 +269,10 @@ def make_toolbox(
         "archive",
         MapElites,
         descriptor=descriptor,
-        bins=bins,
+        dims=bins,
         ranges=ranges,
         labels=getattr(descriptor, "labels", None),
-        qd_offset=_qd_offset(spec),
+        qd_score_offset=_qd_offset(spec),
         seed=seed,
     )
     tb.register("seed_population", _seed_population, toolbox=tb)
