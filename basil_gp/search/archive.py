@@ -120,6 +120,7 @@ class MapElites:
 
     - it stores DEAP individuals (:class:`~basil_gp.policy.Policy`, copied in), not
       solution arrays: there is no ``solution_dim``, as a rule list has no fixed size;
+      an elite's fitness changes only through an add, which keeps the stats and ranks;
     - the descriptor (pyribs' measures) is a function of the policy given to the
       constructor, so ``add`` takes evaluated policies alone, not ``(solution,
       objective, measures)`` arrays; the objective is the policy's DEAP fitness;
