@@ -93,6 +93,7 @@ nav:
       - How it searches: search.md
       - The engine: engine.md
       - The basil command: cli.md
+      - Settings reference: reference.md
   - Tutorials:
       - Quickstart: notebooks/01_quickstart.ipynb
       - Hand-written policies: notebooks/02_hand_written_policies.ipynb

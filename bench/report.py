@@ -119,8 +119,6 @@ def basil_defaults(task: str) -> dict:
     """What ``basil evolve TASK`` uses by default (toolbox, run settings, patience), to
     tell whether a cached BASIL result still stands for the current defaults."""
     from basil_gp.app.config import RunConfig
-    from basil_gp.app.run import _default_patience
-    from basil_gp.base.tasks import get_task
     from basil_gp.search.toolbox import make_toolbox, task_defaults
 
     run = RunConfig(env=task).to_dict()
@@ -131,7 +129,7 @@ def basil_defaults(task: str) -> dict:
             {
                 "toolbox": task_defaults(task),
                 "run": run,
-                "patience": _default_patience(get_task(task)),
+                "patience": RunConfig(env=task).with_defaults().patience,
                 "archive_bins": list(archive.dims),
             },
             default=repr,

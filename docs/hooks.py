@@ -6,6 +6,9 @@
 - A link from a page to a file of the repository outside ``docs/`` (``../bench/X.md``,
   which GitHub's view of ``docs/`` follows) points to its page on the site where it has
   one (a notebook), else to the file in the repository.
+- ``<!-- settings-reference -->`` in a page becomes the settings reference generated from
+  the run schema (``reference_markdown`` of ``basil_gp.base.settings``), so the page cannot
+  drift from the flags, TOML keys and checks made of the same schema.
 """
 
 from __future__ import annotations
@@ -41,8 +44,16 @@ def on_files(files, config):
     return files
 
 
+SETTINGS_REFERENCE = "<!-- settings-reference -->"
+
+
 def on_page_markdown(markdown: str, page, config, files) -> str:
-    """Links to files outside docs/ go to the repository."""
+    """The settings reference written in; links to files outside docs/ go to the
+    repository."""
+    if SETTINGS_REFERENCE in markdown:
+        from basil_gp.base.settings import reference_markdown
+
+        markdown = markdown.replace(SETTINGS_REFERENCE, reference_markdown())
     repo = config.get("repo_url", "").rstrip("/")
     here = posixpath.dirname(page.file.src_uri)
 

@@ -91,7 +91,7 @@ def test_negative_reset_seeds(capsys, files, argv):
 @pytest.mark.parametrize(
     "flags, words",
     [
-        (["--seed", "-1"], "seed must be a whole number >= 0"),
+        (["--seed", "-1"], "seed must be an integer >= 0"),
         (["--episodes", "500001"], "at most 500,000"),
         (["--validation-episodes", "500001"], "at most 500,000"),
         (["--lambda", "nan"], "lambda must be a finite number"),
@@ -116,8 +116,8 @@ def test_evolve_refuses_and_claims_nothing(capsys, files, flags, words):
         ("init = 5", "init must be a list of policy files"),
         ("init = [1]", "init must be a list of policy files"),
         ('target = "x"', "target must be a number"),
-        ('seed = "x"', "seed must be a whole number"),
-        ("seed = 1.5", "seed must be a whole number"),
+        ('seed = "x"', "seed must be an integer"),
+        ("seed = 1.5", "seed must be an integer"),
         ('env = "Pendulum-v1"', "differs from the config file's env"),
         ("env = 3", "env must be a task id"),
         ('dask = 5', "dask must be a scheduler address"),

@@ -145,7 +145,7 @@ def test_resume_after_sigkill_gives_the_uninterrupted_archive(tmp_path):
         (["eval", "{syntax}", "--env", "CartPole-v1"], "line 1, column 9"),
         (["eval", "{misfit}", "--env", "CartPole-v1"], "s[0] to s[3]"),
         (["evolve", "CartPole-v1", "--config", "{badkey}"], "unknown key 'populaton'"),
-        (["evolve", "CartPole-v1", "--config", "{badvalue}"], "cxpb must be a probability"),
+        (["evolve", "CartPole-v1", "--config", "{badvalue}"], "cxpb must be a number between"),
         (["evolve", "CartPole-v1", "--population", "0"], "population must be"),
         (["evolve", "--resume", "{corrupt}"], "is not valid"),
         (["evolve", "Pendulum-v1"], "Discrete action space"),

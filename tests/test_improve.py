@@ -151,7 +151,7 @@ def test_improve_is_reproducible_and_improves():
 
 
 def test_improve_setting_is_checked():
-    with pytest.raises(ConfigError, match="improve must be a whole number >= 0"):
+    with pytest.raises(ConfigError, match="improve must be an integer >= 0"):
         RunConfig(env="Acrobot-v1", improve=-1).check()
 
 

@@ -9,10 +9,12 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from .. import __version__
 from ..base.errors import BasilError, UsageError
 from ..base.files import read_policy_text
+from ..base.settings import RUN_SETTINGS, Setting, help_text
 from ..base.text import plural
 
 _COMMANDS: dict[str, Callable[[argparse.Namespace], int]] = {}
@@ -267,39 +269,6 @@ class Progress:
             self.open = False
 
 
-_EVOLVE_KEYS = (
-    "rules",
-    "max_rules",
-    "max_predicates",
-    "lam",
-    "population",
-    "generations",
-    "episodes",
-    "elites",
-    "cxpb",
-    "mutpb",
-    "descriptor",
-    "seed",
-    "init",
-    "target",
-    "patience",
-    "validation_episodes",
-    "confirm",
-    "confirm_episodes",
-    "horizon",
-    "improve",
-    "improve_every",
-    "improve_stall",
-    "restart",
-    "iterate_every",
-    "test_episodes",
-    "test_elites",
-    "checkpoint_every",
-    "workers",
-    "dask",
-)
-
-
 @command("evolve")
 def run_evolve(args: argparse.Namespace) -> int:
     """``basil evolve ENV [...]`` or ``basil evolve --resume DIR``: one run, then a summary.
@@ -432,7 +401,8 @@ def _evolve_config(args: argparse.Namespace):
     from .run_dir import check_out_dir, resume_config
 
     settings = load_toml(args.config) if args.config else {}
-    settings.update({k: getattr(args, k) for k in _EVOLVE_KEYS if getattr(args, k) is not None})
+    settings.update({s.name: getattr(args, s.name) for s in _evolve_flags()
+                     if getattr(args, s.name) is not None})
     settings.update({k: v for k, v in _task_settings(args).items() if k != "env"})
     env = settings.pop("env", None)
     if env is not None and not isinstance(env, str):
@@ -643,29 +613,45 @@ def _check_gif_path(path: Path) -> None:
 
 # -- the parser ------------------------------------------------------------------------
 
-_TASK_HELP = (
-    "Gymnasium task id, e.g. CartPole-v1, or module:Env-v0 for an env that module "
-    "registers (imported from the current directory or the Python path)"
-)
+# The run settings that shape a task beyond its id: every command that takes a task
+# takes their flags (read as JSON and comma-separated names by _task_settings).
+TASK_OPTIONS = ("env_kwargs", "variables", "actions")
+
+
+def _help(setting: Setting) -> str:
+    """The setting's help from the run schema, its default and task values included (as
+    argparse reads it: ``%`` doubled)."""
+    return help_text(setting).replace("%", "%%")
 
 
 def _add_task_options(p: argparse.ArgumentParser) -> None:
     """The flags that shape a task beyond its id: ``gymnasium.make`` keyword arguments
     and the names a policy may use."""
-    p.add_argument(
-        "--env-kwargs",
-        dest="env_kwargs",
-        metavar="JSON",
-        help="keyword arguments for gymnasium.make, as a JSON object: '{\"enable_wind\": true}'",
-    )
-    p.add_argument(
-        "--variables",
-        metavar="NAMES",
-        help="names of the state variables, comma-separated, in order (x,velocity,...)",
-    )
-    p.add_argument(
-        "--actions", metavar="NAMES", help="names of the actions, comma-separated, in order"
-    )
+    for name in TASK_OPTIONS:
+        setting = RUN_SETTINGS[name]
+        p.add_argument(setting.flag, dest=name, metavar=setting.metavar, help=_help(setting))
+
+
+def _evolve_flags() -> list[Setting]:
+    """The run settings ``basil evolve`` has a flag of its own for (all but the task,
+    its positional ``ENV`` and the task options)."""
+    return [s for s in RUN_SETTINGS.values() if s.name != "env" and s.name not in TASK_OPTIONS]
+
+
+def _add_evolve_flags(p: argparse.ArgumentParser) -> None:
+    """One flag per run setting, its help from the run schema (``--episodes N``: search
+    episodes per policy and generation, the default 5 and each task's own)."""
+    for setting in _evolve_flags():
+        options: dict[str, Any] = {"dest": setting.name, "help": _help(setting)}
+        if setting.kind == "choice":
+            options["choices"] = setting.choices
+        else:
+            options["metavar"] = setting.metavar or None
+        if setting.kind in ("int", "float"):
+            options["type"] = int if setting.kind == "int" else float
+        elif setting.kind == "texts":
+            options["nargs"] = "+"
+        p.add_argument(setting.flag, **options)
 
 
 def _task_settings(args: argparse.Namespace) -> dict:
@@ -723,121 +709,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser("evolve", help="evolve a policy for a Gymnasium task")
-    p.add_argument("env", nargs="?", help=_TASK_HELP)
+    p.add_argument("env", nargs="?", metavar="ENV", help=RUN_SETTINGS["env"].help)
     _add_task_options(p)
-    p.add_argument("--rules", type=int, help="exact number of rules K")
-    p.add_argument("--max-rules", dest="max_rules", type=int, help="at most K rules")
-    p.add_argument(
-        "--max-predicates",
-        dest="max_predicates",
-        type=int,
-        help="at most this many predicates per rule (2)",
-    )
-    p.add_argument("--lambda", dest="lam", type=float, help="penalty per predicate λ")
-    p.add_argument("--population", type=int, help="population size N (200)")
-    p.add_argument("--generations", type=int, help="most generations G (500)")
-    p.add_argument("--episodes", type=int, help="search episodes per policy and generation (5)")
-    p.add_argument("--elites", type=int, help="elites K kept per generation (N/4)")
-    p.add_argument("--cxpb", type=float, help="crossover probability (0.5)")
-    p.add_argument("--mutpb", type=float, help="mutation probability (0.9)")
-    p.add_argument(
-        "--descriptor",
-        choices=("structure", "behaviour"),
-        help="archive descriptor: (rules, mean |threshold|) or mean visited state",
-    )
-    p.add_argument("--seed", type=int, help="the run's seed (0)")
-    p.add_argument("--init", nargs="+", metavar="FILE", help="hand-written seed policies")
-    p.add_argument("--target", type=float, help="stop when the validation mean reaches it")
-    p.add_argument("--patience", type=int, help="stop after this many generations without progress")
-    p.add_argument("--validation-episodes", dest="validation_episodes", type=int)
-    p.add_argument(
-        "--confirm",
-        type=int,
-        metavar="K",
-        help="the K fittest policies of each generation get more episodes "
-        "(MountainCar 20, Acrobot 50)",
-    )
-    p.add_argument(
-        "--confirm-episodes",
-        dest="confirm_episodes",
-        type=int,
-        metavar="E",
-        help="episodes of that confirmation (20)",
-    )
-    p.add_argument(
-        "--horizon",
-        type=int,
-        metavar="H",
-        help="search episodes end after H steps, validation and test ones never early "
-        "(Acrobot 200; 0: the task's time limit)",
-    )
-    p.add_argument(
-        "--improve",
-        type=int,
-        metavar="N",
-        help="rounds of advantage-guided edits of the final policy (Acrobot 8; 0: none)",
-    )
-    p.add_argument(
-        "--improve-every",
-        dest="improve_every",
-        type=int,
-        metavar="K",
-        help="every K generations, advantage-guided edits of the best elite (0: none, the default)",
-    )
-    p.add_argument(
-        "--improve-stall",
-        dest="improve_stall",
-        type=int,
-        metavar="K",
-        help="after every K generations without progress on validation, rounds of "
-        "advantage-guided edits of the best elite (0: none)",
-    )
-    p.add_argument(
-        "--restart",
-        type=int,
-        metavar="K",
-        help="after every K generations without progress on validation, start again from "
-        "random policies, the archive kept (0: none)",
-    )
-    p.add_argument(
-        "--iterate-every",
-        dest="iterate_every",
-        type=int,
-        metavar="K",
-        help="every K generations, a round of policy iteration on action values from the "
-        "best elite (tasks without a native kernel: 1; others: 0, none)",
-    )
-    p.add_argument(
-        "--test-episodes",
-        dest="test_episodes",
-        type=int,
-        help="held-out test episodes for the report (1000)",
-    )
-    p.add_argument(
-        "--test-elites",
-        dest="test_elites",
-        type=int,
-        help="held-out test of only the N fittest elites in archive.json "
-        "(50; on Gymnasium's envs 5)",
-    )
-    p.add_argument(
-        "--checkpoint-every",
-        dest="checkpoint_every",
-        type=int,
-        help="write a checkpoint every N generations (10)",
-    )
-    p.add_argument(
-        "--workers", type=int,
-        help="local worker processes (1 on a native kernel, else every core)",
-    )
-    p.add_argument("--dask", metavar="ADDRESS", help="Dask scheduler address, tcp://host:8786")
+    _add_evolve_flags(p)
     p.add_argument(
         "--dask-timeout",
         dest="dask_timeout",
         type=float,
         default=30.0,
         metavar="S",
-        help="seconds to wait for the scheduler, or for a worker while none is left (30)",
+        help="seconds to wait for the scheduler, or for a worker while none is left (default 30)",
     )
     p.add_argument(
         "--dask-logs", dest="dask_logs", action="store_true", help="show distributed's own logs"

@@ -97,13 +97,14 @@ def evolve(
     config = config.with_defaults(spec)
     config.check()
     assert config.population is not None and config.generations is not None  # defaults set
+    assert config.test_elites is not None
     chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
     jobs = n_workers(map) * CHUNKS_PER_WORKER if map is not None else 1
     toolbox = make_toolbox(
         spec, seed=config.seed, map=map, chunk_size=chunk_size, jobs=jobs,
         **config.toolbox_settings()
     )
-    patience = config.patience if config.patience is not None else _default_patience(spec)
+    patience = config.patience  # the task's, set by with_defaults (None: none)
     finished = False
     if state is None:
         population = _initial_population(config, toolbox)
@@ -188,7 +189,7 @@ def evolve(
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
     best.test = {"mean": float(test_returns.mean()), "std": float(test_returns.std())}
-    _test_elites(archive, toolbox, seeds, _test_elites_limit(config, spec))
+    _test_elites(archive, toolbox, seeds, config.test_elites)
     result = RunResult(
         best, test_returns, archive, logbook, generations, search_time, out, config, edits,
         search_cpu,
@@ -208,18 +209,11 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
     return bool(reached or (patience is not None and stale >= patience))
 
 
-# MountainCar-v0: twice its restart (toolbox.TASK_DEFAULTS), so a restarted search has as
-# long to climb as the first
-DEFAULT_PATIENCE = {"MountainCar-v0": 120, "Acrobot-v1": 50}
-# Rounds of advantage-guided edits of the final policy (basil_gp.search.edits), where they pay
-DEFAULT_IMPROVE = {"Acrobot-v1": 8}
-
-
 def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:
     """The chosen policy after advantage-guided edits, kept only if its validation
     fitness is at least the chosen one's; and the edits' log (kept edits the validation
     check undid are marked ``undone``)."""
-    rounds = config.improve if config.improve is not None else DEFAULT_IMPROVE.get(spec.id, 0)
+    rounds = config.improve  # the task's, set by with_defaults
     if not rounds:
         return chosen, []
     improved, log = improve(simplify(chosen, spec), toolbox, rounds)  # dead rules freed first
@@ -233,11 +227,6 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     return improved, log
 
 
-def _default_patience(spec) -> int | None:
-    """Generations without progress before stopping (none where a target exists)."""
-    return None if spec.max_return is not None else DEFAULT_PATIENCE.get(spec.id, 60)
-
-
 def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
     if not config.init:
         return toolbox.population(n=config.population)
@@ -247,23 +236,9 @@ def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
     return toolbox.seed_population(texts, config.population)
 
 
-# Only the fittest elites get the held-out test in archive.json (it costs as many
-# episodes per elite as the best policy's), fewer where episodes are slow to run;
-# test_elites says otherwise.
-TEST_ELITES = 50
-GYMNASIUM_TEST_ELITES = 5  # a task on Gymnasium's envs: a thousand episodes cost minutes
-
-
-def _test_elites_limit(config: RunConfig, spec) -> int:
-    """How many elites, fittest first, get the held-out test."""
-    if config.test_elites is not None:
-        return config.test_elites
-    from ..engine.rollouts import task_kernel
-
-    return TEST_ELITES if task_kernel(spec) is not None else GYMNASIUM_TEST_ELITES
-
-
 def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:
+    """The held-out test of the ``limit`` fittest elites (in archive.json): it costs as
+    many episodes per elite as the best policy's, so only a few on Gymnasium's envs."""
     elites = archive.top(limit)
     returns, _ = toolbox.evaluator.returns(elites, seeds, map=toolbox.map)
     for elite, row in zip(elites, returns):

@@ -1,10 +1,12 @@
-"""What basil-gp knows about a task: spaces, names, limits and threshold sets.
+"""What basil-gp knows about a task: spaces, names, limits, threshold sets, profiles.
 
 A task is a Gymnasium id (``"CartPole-v1"``), a module-qualified id whose module
 registers the environment on import (``"my_envs:MyCar-v0"``, Gymnasium's convention),
 either with ``gymnasium.make`` keyword arguments, or a zero-argument callable that
-returns an environment. The table of names is plain data; Gymnasium is imported only
-when a spec is built.
+returns an environment. Its :class:`TaskSpec` is what the env says; its
+:class:`TaskProfile` (:data:`PROFILES`, plain data) what is documented of it by hand. A
+task of the user's gets a derived profile (:func:`task_profile`). Gymnasium is imported
+only when a spec is built.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import functools
 import importlib
 import keyword
 import math
+import os
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -24,22 +27,116 @@ import numpy as np
 from .checks import check_int
 from .errors import PolicyTaskError, TaskError
 
-# Variable and action names from Gymnasium's documentation, plus the useful range of
-# each variable as (low, high, step) for the threshold sets.
-_KNOWN: dict[str, dict] = {
-    "CartPole-v1": dict(
+
+@dataclass(frozen=True)
+class TaskProfile:
+    """What basil-gp knows of a task beyond what its env says: one record per task.
+
+    A :class:`TaskSpec` is what the environment itself gives (spaces, bounds, time
+    limit, fps) with the names in use; a profile is what is written here by hand for
+    a documented task: names, useful ranges, the native kernel, the settings it is
+    tuned for, the variables its behaviour is described by and the extra it needs. A
+    spec refers to its documented profile by id (:attr:`TaskSpec.profile`). A task of
+    the user's has none; :func:`task_profile` derives one for it (the defaults by
+    where it runs, the names from the spec), as it completes a documented one.
+
+    Attributes:
+        id: the Gymnasium id.
+        obs_names, action_names: the documented names, or ``None`` (``s[i]``, integers).
+        ranges: per variable ``(low, high, step)`` of its useful range (the threshold
+            sets), or ``None`` (from random rollouts).
+        max_return: the best possible return where one is known (a run stops there).
+        reward_threshold: the "solved" mark of Gymnasium's documentation.
+        kernel: the name of the engine's native kernel (``"cartpole"``), or ``None``
+            for a task that runs on Gymnasium's own envs.
+        defaults: settings of the run schema (:mod:`basil_gp.base.settings`) the task is
+            tuned for, above the schema's defaults and those derived from where it runs.
+        behaviour_dims: the state variables whose means over an episode place a policy
+            in a behavioural archive.
+        lowest_step_reward: the lowest reward of a step where it bounds every return
+            (``-1``: the lowest return is minus the time limit), else ``None``.
+        finite_observations: whether observations are never NaN (the documentation and
+            physics give finite numbers).
+        extra: the extra of basil-gp the task needs installed (``"box2d"``), or ``None``.
+
+    Example:
+        >>> profile = PROFILES["MountainCar-v0"]
+        >>> profile.kernel, profile.defaults["episodes"], profile.behaviour_dims
+        ('mountain_car', 10, (0, 1))
+    """
+
+    id: str
+    obs_names: tuple[str, ...] | None = None
+    action_names: tuple[str, ...] | None = None
+    ranges: tuple[tuple[float, float, float], ...] | None = None
+    max_return: float | None = None
+    reward_threshold: float | None = None
+    kernel: str | None = None
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    behaviour_dims: tuple[int, ...] = ()
+    lowest_step_reward: float | None = None
+    finite_observations: bool = True
+    extra: str | None = None
+
+
+# The documented tasks. Names are Gymnasium's documentation's; ranges are the useful range
+# of each variable as (low, high, step) for the threshold sets; the defaults make
+# ``basil evolve ENV`` reach the benchmark targets (any of them can be overridden), each
+# with its reason beside it; behaviour_dims follow the paper (mean pole angle for
+# CartPole, position for MountainCar, the angular trajectory for Acrobot).
+PROFILES: dict[str, TaskProfile] = {
+    "CartPole-v1": TaskProfile(
+        id="CartPole-v1",
         obs_names=("cart_position", "cart_velocity", "pole_angle", "pole_angular_velocity"),
         action_names=("push_left", "push_right"),
         ranges=((-2.4, 2.4, 0.24), (-2.0, 2.0, 0.2), (-0.2, 0.2, 0.02), (-3.0, 3.0, 0.3)),
         max_return=500.0,
+        reward_threshold=475.0,
+        kernel="cartpole",
+        defaults=dict(
+            max_rules=2,
+            lam=1.0,
+            # restart: a search that stalls one failure in 3,000 short of 500 (seed 7:
+            # 499.97 after all 500 generations) starts again from random policies after
+            # 30 generations without progress; seeds 0-9 then all reach 500 (seed 7 in 49
+            # generations), and the others stop at their target before any restart
+            # (bench/results/NOTES.md)
+            restart=30,
+            patience=None,  # a search stops at its target, the best return
+        ),
+        behaviour_dims=(2, 0),
     ),
-    "MountainCar-v0": dict(
+    # Gymnasium's older CartPole (200 steps): the native kernel, nothing documented more.
+    "CartPole-v0": TaskProfile(
+        id="CartPole-v0", reward_threshold=195.0, kernel="cartpole", behaviour_dims=(0, 1)
+    ),
+    "MountainCar-v0": TaskProfile(
+        id="MountainCar-v0",
         obs_names=("position", "velocity"),
         action_names=("accelerate_left", "dont_accelerate", "accelerate_right"),
         ranges=((-1.2, 0.6, 0.05), (-0.07, 0.07, 0.0025)),
-        max_return=None,
+        reward_threshold=-110.0,
+        kernel="mountain_car",
+        defaults=dict(
+            max_rules=3,
+            lam=0.5,
+            episodes=10,
+            max_predicates=3,
+            confirm=20,
+            # restart (with a patience of 120): 1 seed in 10 ended in a basin below -100
+            # (seed 2, -103.47); restarting after 60 stalled generations every seed of 0-9
+            # ends at -98.96 or -98.67, for about a fifth more time. A restart after 40
+            # with a patience of 80 cut searches that would still have climbed (two seeds
+            # worse)
+            restart=60,
+            # twice its restart, so a restarted search has as long to climb as the first
+            patience=120,
+        ),
+        behaviour_dims=(0, 1),
+        lowest_step_reward=-1.0,
     ),
-    "Acrobot-v1": dict(
+    "Acrobot-v1": TaskProfile(
+        id="Acrobot-v1",
         obs_names=(
             "cos_theta1",
             "sin_theta1",
@@ -57,9 +154,24 @@ _KNOWN: dict[str, dict] = {
             (-12.0, 12.0, 1.0),
             (-28.0, 28.0, 2.0),
         ),
-        max_return=None,
+        reward_threshold=-100.0,
+        kernel="acrobot",
+        defaults=dict(
+            max_rules=5,
+            lam=0.25,
+            confirm=50,
+            # horizon: good policies' episodes average about 80 steps, failing children's
+            # run to 500; cut at 200, a generation costs about a quarter less (README,
+            # Results)
+            horizon=200,
+            patience=50,
+            improve=8,  # rounds of advantage-guided edits of the final policy: they pay here
+        ),
+        behaviour_dims=(4, 5),
+        lowest_step_reward=-1.0,
     ),
-    "LunarLander-v3": dict(
+    "LunarLander-v3": TaskProfile(
+        id="LunarLander-v3",
         obs_names=(
             "x",
             "y",
@@ -83,10 +195,16 @@ _KNOWN: dict[str, dict] = {
             (0.5, 0.5, 1.0),
             (0.5, 0.5, 1.0),
         ),
-        max_return=None,
+        reward_threshold=200.0,
+        # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so
+        # more episodes, fewer validation episodes, room for a heuristic's rules.
+        defaults=dict(
+            max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
+        ),
+        behaviour_dims=(0, 3),  # mean x (which side it flies) and vy (how fast it descends)
+        extra="box2d",
     ),
 }
-
 
 @dataclass(frozen=True)
 class TaskSpec:
@@ -108,11 +226,12 @@ class TaskSpec:
         factory: for a callable task, the zero-argument callable that makes the env.
         fps: steps per second of simulated time, where the env's metadata says
             (``render_fps``), else ``None``.
-        finite_observations: whether observations are never NaN: ``True`` for the tasks
-            above (their documentation and physics give finite numbers) and for any
-            ``Box`` with finite bounds; ``get_task(..., finite_observations=False)``
-            opts a task out. With it, :func:`~basil_gp.language.verify` and
-            :func:`~basil_gp.simplify` read a failed predicate as its complement.
+        finite_observations: whether observations are never NaN: as the task's profile
+            says for a documented task (their documentation and physics give finite
+            numbers), and for any ``Box`` with finite bounds;
+            ``get_task(..., finite_observations=False)`` opts a task out. With it,
+            :func:`~basil_gp.language.verify` and :func:`~basil_gp.simplify` read a
+            failed predicate as its complement.
 
     Example:
         >>> spec = get_task("CartPole-v1")
@@ -139,6 +258,17 @@ class TaskSpec:
     factory: Callable[[], Any] | None = field(default=None, hash=False)
     fps: float | None = None
     finite_observations: bool = False
+
+    @property
+    def profile(self) -> TaskProfile | None:
+        """The documented profile of this task (:data:`PROFILES`, by id), or ``None``
+        for a task of the user's (:func:`task_profile` derives one).
+
+        Example:
+            >>> get_task("LunarLander-v3").profile.extra
+            'box2d'
+        """
+        return PROFILES.get(self.id)
 
     @property
     def is_custom(self) -> bool:
@@ -282,6 +412,84 @@ def get_task(
     return replace(spec, **changes) if changes else spec
 
 
+# A task on Gymnasium's own envs (no native kernel: LunarLander-v3, any task a user
+# brings) costs about a hundred times more a generation (LunarLander-v3: 60 policies x
+# 20 episodes and a round of policy iteration, about 15 s on two cores), so it gets a
+# smaller run, a held-out test of only the fittest few elites (a thousand episodes cost
+# minutes), one worker process per core and, instead of the genetic algorithm's edits
+# tuned for the native tasks, policy iteration on action values every generation,
+# branching at 24 points of each episode, spread over it.
+GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
+    population=60, generations=35, test_elites=5, iterate_every=1, branch_points=24
+)
+# A branched action is held this long (simulated seconds) before the policy takes over:
+# at 50 steps a second, one step's advantage is too small to learn from.
+HOLD_SECONDS = 0.3
+# ...and its value counts this long after: cheaper than the whole episode, and less noisy
+# where what follows is chaotic (LunarLander-v3: the same candidates gained 20-30 points
+# on real episodes, against 7-14 with whole-episode values)
+HORIZON_SECONDS = 1.2
+
+
+def derived_defaults(spec: TaskSpec, *, native: bool) -> dict[str, Any]:
+    """The defaults a task gets by one rule from where it runs: none on a native
+    kernel (the schema's defaults are those), else :data:`GYMNASIUM_DEFAULTS`, every
+    core as workers, and each branched action held ``HOLD_SECONDS`` of simulated time
+    (the env's ``render_fps``; one step where it has none), its value counting
+    ``HORIZON_SECONDS`` after it (the whole episode where the env has no fps).
+
+    Example:
+        >>> derived_defaults(get_task("CartPole-v1"), native=True)
+        {}
+        >>> d = derived_defaults(get_task("CartPole-v1"), native=False)
+        >>> d["population"], d["iterate_every"], d["branch_hold"], d["branch_horizon"]
+        (60, 1, 15, 60)
+    """
+    if native:
+        return {}
+    hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
+    horizon = round(HORIZON_SECONDS * spec.fps) if spec.fps else 0
+    return {**GYMNASIUM_DEFAULTS, "workers": os.cpu_count() or 1, "branch_hold": hold,
+            "branch_horizon": horizon}
+
+
+def task_profile(task: str | TaskSpec | Callable[[], Any], *, native: bool) -> TaskProfile:
+    """The profile a run on ``task`` uses: the documented one (by id) or, for a task of
+    the user's, one derived from its spec (its names, no ranges: threshold sets from
+    rollouts, the first two variables as behaviour), with the defaults derived from
+    where it runs (:func:`derived_defaults`) beneath the documented ones.
+
+    Args:
+        task: a task, as :func:`get_task` takes it.
+        native: whether the task runs on a native kernel (the engine says:
+            :func:`basil_gp.engine.rollouts.task_kernel`).
+
+    Example:
+        >>> task_profile("CartPole-v1", native=True).defaults["max_rules"]
+        2
+        >>> spec = get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True})
+        >>> profile = task_profile(spec, native=False)
+        >>> profile.kernel, profile.defaults["max_rules"], profile.defaults["iterate_every"]
+        (None, 2, 1)
+    """
+    spec = get_task(task)
+    documented = spec.profile
+    profile = documented or TaskProfile(
+        id=spec.id,
+        max_return=spec.max_return,
+        reward_threshold=spec.reward_threshold,
+        behaviour_dims=tuple(range(min(2, spec.obs_dim))),
+        finite_observations=spec.finite_observations,
+    )
+    return replace(
+        profile,
+        obs_names=spec.obs_names,
+        action_names=spec.action_names,
+        kernel=profile.kernel if native else None,
+        defaults={**derived_defaults(spec, native=native), **profile.defaults},
+    )
+
+
 @functools.cache
 def _spec_for(task_id: str) -> TaskSpec:
     return _build_spec(task_id, ())
@@ -369,24 +577,24 @@ def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
             f"{task_id} numbers its actions from {act_space.start}; {supported} "
             "(wrap it in a gymnasium.ActionWrapper that adds the offset)."
         )
-    known = _KNOWN.get(task_id, {})
+    profile = PROFILES.get(task_id)
     fps = getattr(env, "metadata", {}).get("render_fps")
+    bounded = bool(np.all(np.isfinite(obs_space.low)) and np.all(np.isfinite(obs_space.high)))
     return TaskSpec(
         id=task_id,
         obs_dim=int(obs_space.shape[0]),
         n_actions=int(act_space.n),
         obs_low=tuple(float(x) for x in obs_space.low),
         obs_high=tuple(float(x) for x in obs_space.high),
-        obs_names=known.get("obs_names"),
-        action_names=known.get("action_names"),
+        obs_names=profile.obs_names if profile else None,
+        action_names=profile.action_names if profile else None,
         reward_threshold=reward_threshold,
         max_episode_steps=None if limit is None else int(limit),
-        max_return=known.get("max_return"),
-        ranges=known.get("ranges"),
+        max_return=profile.max_return if profile else None,
+        ranges=profile.ranges if profile else None,
         env_kwargs=env_kwargs,
         fps=float(fps) if isinstance(fps, (int, float)) and fps > 0 else None,
-        finite_observations=bool(known)
-        or bool(np.all(np.isfinite(obs_space.low)) and np.all(np.isfinite(obs_space.high))),
+        finite_observations=profile.finite_observations if profile else bounded,
     )
 
 
@@ -513,10 +721,19 @@ def _check_names(names: Sequence[str], count: int, kind: str, task_id: str) -> t
 
 
 def _missing_extra_message(task_id: str, exc: Exception) -> str:
-    if "box2d" in str(exc).lower():
+    """What to install: the extra of the task's profile, else Box2D where the error
+    names it (any of Gymnasium's Box2D envs)."""
+    profile = PROFILES.get(task_id)
+    extra = profile.extra if profile is not None else None
+    if extra == "box2d" or (extra is None and "box2d" in str(exc).lower()):
         return (
             f"{task_id} needs Box2D, which is not installed; install the box2d extra: "
             'pip install "basil-gp[box2d]" (that is, gymnasium[box2d])'
+        )
+    if extra is not None:
+        return (
+            f"{task_id} needs a package that is not installed ({exc}); install its extra: "
+            f'pip install "basil-gp[{extra}]"'
         )
     return f"{task_id} needs a package that is not installed: {exc}"
 

@@ -23,17 +23,18 @@ from typing import Any
 
 import numpy as np
 
+from ..base.tasks import PROFILES
 from .acrobot import AcrobotKernel
 from .arrays import CompiledPolicies, PolicyBatch
 from .cartpole import CartPoleKernel
 from .mountain_car import MountainCarKernel
 from .starts import start_states
 
+# The kernels by the name a task's profile gives (TaskProfile.kernel)
 KERNELS: dict[str, Any] = {
-    "CartPole-v1": CartPoleKernel,
-    "CartPole-v0": CartPoleKernel,
-    "MountainCar-v0": MountainCarKernel,
-    "Acrobot-v1": AcrobotKernel,
+    "cartpole": CartPoleKernel,
+    "mountain_car": MountainCarKernel,
+    "acrobot": AcrobotKernel,
 }
 CHECK_EVERY = 2  # steps between looks at how many environments ended
 REFILL_FRACTION = 16  # refill once 1/16 of the slots are free
@@ -57,8 +58,8 @@ class Rollout:
 
 
 def native_kernel(task):
-    """The kernel class for ``task`` (an id or a ``TaskSpec``), or ``None`` when there is
-    none.
+    """The kernel class for ``task`` (an id or a ``TaskSpec``), the one its profile
+    names (:attr:`basil_gp.base.tasks.TaskProfile.kernel`), or ``None`` when there is none.
 
     A kernel is used only while the id is still registered with Gymnasium's own class
     and no extra arguments (a re-registered id, keyword arguments or a callable task go
@@ -74,7 +75,8 @@ def native_kernel(task):
         if task.is_custom:
             return None
         task = task.id
-    kernel = KERNELS.get(task)
+    profile = PROFILES.get(task)
+    kernel = KERNELS.get(profile.kernel) if profile is not None and profile.kernel else None
     if kernel is None:
         return None
     spec = gym.spec(task)

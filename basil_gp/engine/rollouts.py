@@ -11,6 +11,7 @@ import numpy as np
 
 from ..base.checks import check_int
 from ..base.errors import BasilError, PolicyTaskError
+from ..base.settings import SETTINGS
 from ..base.tasks import TaskSpec, check_policy_fits, get_task
 from ..language.policy import Policy
 from .arrays import compile_policies
@@ -20,7 +21,7 @@ from .numpy_kernels import native_kernel, rollout_native
 DEFAULT_EPISODES = 100
 NATIVE_BATCH = 8192  # environments stepped together by a native kernel
 GENERIC_BATCH = 32  # environment copies stepped together on the generic path
-BACKENDS = ("auto", "numba", "numpy", "gymnasium")
+BACKENDS = SETTINGS["backend"].choices  # ("auto", "numba", "numpy", "gymnasium")
 
 
 @dataclass(frozen=True)

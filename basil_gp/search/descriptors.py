@@ -6,16 +6,6 @@ from dataclasses import dataclass
 
 from ..language.policy import Policy
 
-# Per task, the state variables whose mean over an episode describes its behaviour
-# (the paper: mean pole angle for CartPole, position for MountainCar, the angular
-# trajectory for Acrobot).
-BEHAVIOUR_DIMS: dict[str, tuple[int, ...]] = {
-    "CartPole-v1": (2, 0),
-    "MountainCar-v0": (0, 1),
-    "Acrobot-v1": (4, 5),
-    "LunarLander-v3": (0, 3),  # mean x (which side it flies) and vy (how fast it descends)
-}
-
 
 @dataclass(frozen=True)
 class StructureDescriptor:
@@ -38,7 +28,8 @@ class StructureDescriptor:
 
 @dataclass(frozen=True)
 class BehaviourDescriptor:
-    """Mean of chosen state variables over the states a policy visits in its episodes.
+    """Mean of chosen state variables over the states a policy visits in its episodes
+    (a task's are its profile's, :attr:`basil_gp.base.tasks.TaskProfile.behaviour_dims`).
 
     Example:
         >>> from basil_gp import parse

@@ -5,17 +5,20 @@ from __future__ import annotations
 import builtins
 import random
 from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from deap import base, tools
 
+from ..base import tasks
 from ..base.errors import ConfigError
-from ..base.tasks import TaskSpec, check_policy_fits, get_task, threshold_sets
-from ..engine.rollouts import BACKENDS
+from ..base.settings import TOOLBOX_SETTINGS, validate
+from ..base.tasks import TaskProfile, TaskSpec, check_policy_fits, get_task, threshold_sets
+from ..engine.rollouts import task_kernel
 from ..language.policy import Policy
 from ..language.syntax import parse
 from .archive import MapElites
-from .descriptors import BEHAVIOUR_DIMS, BehaviourDescriptor, StructureDescriptor
+from .descriptors import BehaviourDescriptor, StructureDescriptor
 from .edits import improve
 from .evaluator import (
     Evaluator,
@@ -27,71 +30,30 @@ from .evaluator import (
 from .operators import DEFAULT_WEIGHTS, MUTATIONS, SearchSpace, crossover, mutate, random_policy
 from .surrogate import iterate
 
-# Per-task defaults that make ``basil evolve ENV`` reach the benchmark targets; any of
-# them can be overridden by a keyword of make_toolbox.
-TASK_DEFAULTS: dict[str, dict] = {
-    # restart: a search that stalls one failure in 3,000 short of 500 (seed 7: 499.97
-    # after all 500 generations) starts again from random policies after 30 generations
-    # without progress; seeds 0-9 then all reach 500 (seed 7 in 49 generations), and the
-    # others stop at their target before any restart (bench/results/NOTES.md)
-    "CartPole-v1": dict(max_rules=2, lam=1.0, restart=30),
-    # restart (with a patience of 120, runner.DEFAULT_PATIENCE): 1 seed in 10 ended in a
-    # basin below -100 (seed 2, -103.47); restarting after 60 stalled generations every
-    # seed of 0-9 ends at -98.96 or -98.67, for about a fifth more time. A restart after
-    # 40 with a patience of 80 cut searches that would still have climbed (two seeds worse)
-    "MountainCar-v0": dict(
-        max_rules=3, lam=0.5, episodes=10, max_predicates=3, confirm=20, restart=60
-    ),
-    # horizon: good policies' episodes average about 80 steps, failing children's run to
-    # 500; cut at 200, a generation costs about a quarter less (README, Results)
-    "Acrobot-v1": dict(max_rules=5, lam=0.25, confirm=50, horizon=200),
-    # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so more
-    # episodes, fewer validation episodes, room for a heuristic's rules.
-    "LunarLander-v3": dict(
-        max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
-    ),
-}
 # policy iteration's episodes: a stream of their own, apart from the edits' (keys 0..)
 ITERATE_KEY = 1 << 20
 # Cells along the mean |threshold| axis of the default archive: enough that the elites
 # bred from each generation are many distinct policies even with one or two rules.
 THRESHOLD_BINS = 40
-BASE_DEFAULTS = dict(
-    n_rules=None,
-    max_rules=5,
-    max_predicates=2,
-    init_rules=None,
-    lam=1.0,
-    episodes=5,
-    validation_episodes=1000,
-    confirm=0,
-    confirm_episodes=20,
-    horizon=0,
-    descriptor="structure",
-    bins=None,
-    n_thresholds=21,
-    thresholds=None,
-    mutation_weights=None,
-    tournsize=3,
-    chunk_size=0,
-    jobs=1,
-    max_batch=None,
-    target=None,
-    improve_every=0,
-    improve_stall=0,
-    stall_rounds=2,
-    restart=0,
-    iterate_every=0,
-    branch_points=None,
-    branch_hold=1,
-    branch_horizon=0,
-    backend="auto",
-)
+# make_toolbox's keywords with their defaults, from the run schema (basil_gp.base.settings)
+BASE_DEFAULTS: dict[str, Any] = {k: s.default for k, s in TOOLBOX_SETTINGS.items()}
+
+
+def task_profile(task) -> TaskProfile:
+    """The profile a run on ``task`` uses (:func:`basil_gp.base.tasks.task_profile`), with
+    the engine's word on whether it runs on a native kernel.
+
+    Example:
+        >>> task_profile("LunarLander-v3").defaults["iterate_every"]
+        1
+    """
+    spec = get_task(task)
+    return tasks.task_profile(spec, native=task_kernel(spec) is not None)
 
 
 def task_defaults(task) -> dict:
     """The default configuration for ``task``: the base defaults, those derived from
-    the task (:func:`derived_defaults`), then the task's own.
+    the task (:func:`derived_defaults`), then the task's own (its profile's).
 
     Example:
         >>> defaults = task_defaults("CartPole-v1")
@@ -100,28 +62,20 @@ def task_defaults(task) -> dict:
         >>> task_defaults("LunarLander-v3")["branch_hold"]
         15
     """
-    spec = get_task(task)
-    return {**BASE_DEFAULTS, **derived_defaults(spec), **TASK_DEFAULTS.get(spec.id, {})}
-
-
-# A branched action is held this long (simulated seconds) before the policy takes over:
-# at 50 steps a second, one step's advantage is too small to learn from.
-HOLD_SECONDS = 0.3
-# ...and its value counts this long after: cheaper than the whole episode, and less noisy
-# where what follows is chaotic (LunarLander-v3: the same candidates gained 20-30 points
-# on real episodes, against 7-14 with whole-episode values)
-HORIZON_SECONDS = 1.2
-BRANCH_POINTS = 24  # branch points per episode, spread over it
+    defaults = task_profile(task).defaults
+    return {**BASE_DEFAULTS, **{k: v for k, v in defaults.items() if k in BASE_DEFAULTS}}
 
 
 def derived_defaults(spec: TaskSpec) -> dict:
-    """The settings a task without a native kernel (any task a user brings) gets, by
-    one rule: search by policy iteration on action values every generation
-    (``iterate_every=1``), branching at ``BRANCH_POINTS`` points of each episode and
-    holding each action ``HOLD_SECONDS`` of simulated time (the env's ``render_fps``;
-    one step where it has none), each value counting ``HORIZON_SECONDS`` after it (the
-    whole episode where the env has no fps). Tasks with a native kernel keep the
-    genetic algorithm and edits they are tuned for.
+    """The toolbox settings a task without a native kernel (any task a user brings)
+    gets, by one rule (:func:`basil_gp.base.tasks.derived_defaults`): search by policy
+    iteration on action values every generation (``iterate_every=1``), branching at
+    ``branch_points`` points of each episode and holding each action
+    :data:`~basil_gp.base.tasks.HOLD_SECONDS` of simulated time (the env's ``render_fps``;
+    one step where it has none), each value counting
+    :data:`~basil_gp.base.tasks.HORIZON_SECONDS` after it (the whole episode where the env
+    has no fps). Tasks with a native kernel keep the genetic algorithm and edits they
+    are tuned for.
 
     Example:
         >>> derived_defaults(get_task("CartPole-v1"))
@@ -129,14 +83,8 @@ def derived_defaults(spec: TaskSpec) -> dict:
         >>> derived_defaults(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}))
         {'iterate_every': 1, 'branch_points': 24, 'branch_hold': 15, 'branch_horizon': 60}
     """
-    from ..engine.rollouts import task_kernel
-
-    if task_kernel(spec) is not None:
-        return {}
-    hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
-    horizon = round(HORIZON_SECONDS * spec.fps) if spec.fps else 0
-    return dict(iterate_every=1, branch_points=BRANCH_POINTS, branch_hold=hold,
-                branch_horizon=horizon)
+    derived = tasks.derived_defaults(spec, native=task_kernel(spec) is not None)
+    return {k: v for k, v in derived.items() if k in BASE_DEFAULTS}
 
 
 def sel_tournament(individuals: Sequence[Policy], k: int, rng: random.Random, tournsize: int = 3):
@@ -169,7 +117,8 @@ def make_toolbox(
     policy), ``iterate`` (a round of policy iteration on action values), ``map`` and
     ``archive`` (a new :class:`MapElites` for the task). Also set:
     ``rng`` (the one ``random.Random`` every operator draws from), ``space``, ``spec``,
-    ``config`` and ``target``.
+    ``profile`` (the task's :class:`~basil_gp.base.tasks.TaskProfile`), ``config`` and
+    ``target``.
 
     Args:
         task: a Gymnasium id (``"my_envs:MyCar-v0"`` imports ``my_envs`` first), a
@@ -177,8 +126,10 @@ def make_toolbox(
             keyword arguments and names) or a zero-argument callable returning an env.
         seed: the run's seed; the same seed gives the same run, bit for bit.
         map: a ``map``-like callable for evaluation chunks (default: the builtin).
-        **config: any key of :data:`BASE_DEFAULTS` (``n_rules``, ``max_rules``, ``lam``,
-            ``episodes``, ``descriptor`` ("structure", "behaviour" or a callable), ...).
+        **config: any key of :data:`BASE_DEFAULTS`, the toolbox settings of the run
+            schema (:mod:`basil_gp.base.settings`: ``n_rules``, ``max_rules``, ``lam``,
+            ``episodes``, ``descriptor`` ("structure", "behaviour" or a callable), ...;
+            ``None``: the task's default).
             ``confirm=k, confirm_episodes=e``: every generation, the ``k`` fittest
             policies (newcomers and elites alike) are evaluated on ``e`` more episodes
             before they meet the archive (for noisy tasks; 0 turns it off).
@@ -220,6 +171,7 @@ def make_toolbox(
             f"unknown setting(s) {', '.join(sorted(unknown))}; "
             f"allowed: {', '.join(sorted(BASE_DEFAULTS))}"
         )
+    profile = task_profile(spec)
     cfg = {**task_defaults(spec), **{k: v for k, v in config.items() if v is not None}}
     seed = 0 if seed is None else int(seed)
     _check_config(cfg)
@@ -235,7 +187,7 @@ def make_toolbox(
         max_predicates=cfg["max_predicates"],
         init_rules=cfg["init_rules"],
     )
-    descriptor, bins, ranges = _descriptor(spec, space, cfg)
+    descriptor, bins, ranges = _descriptor(spec, profile, space, cfg)
     evaluator = Evaluator(
         task=spec,
         lam=float(cfg["lam"]),
@@ -251,6 +203,7 @@ def make_toolbox(
 
     tb = base.Toolbox()
     tb.rng, tb.space, tb.spec, tb.seed, tb.evaluator = rng, space, spec, seed, evaluator
+    tb.profile = profile
     tb.config = {**cfg, "thresholds": None, "seed": seed}
     tb.target = cfg["target"] if cfg["target"] is not None else spec.max_return
     tb.register("map", map if map is not None else builtins.map)
@@ -272,7 +225,7 @@ def make_toolbox(
         dims=bins,
         ranges=ranges,
         labels=getattr(descriptor, "labels", None),
-        qd_score_offset=_qd_offset(spec),
+        qd_score_offset=_qd_offset(spec, profile),
         seed=seed,
     )
     tb.register("seed_population", _seed_population, toolbox=tb)
@@ -282,59 +235,21 @@ def make_toolbox(
 
 
 def _check_config(cfg: dict) -> None:
-    def positive_int(key, minimum=1):
-        value = cfg[key]
-        if value is not None and (
-            isinstance(value, bool) or not isinstance(value, int) or value < minimum
-        ):
-            raise ConfigError(f"{key} must be an integer >= {minimum}, got {value!r}")
-
-    for key in (
-        "max_rules",
-        "max_predicates",
-        "episodes",
-        "validation_episodes",
-        "n_thresholds",
-        "tournsize",
-    ):
-        positive_int(key)
-    for key in ("n_rules", "init_rules", "max_batch"):
-        positive_int(key)
-    positive_int("chunk_size", 0)
-    positive_int("jobs")
-    positive_int("improve_every", 0)
-    positive_int("improve_stall", 0)
-    positive_int("stall_rounds")
-    positive_int("restart", 0)
-    positive_int("iterate_every", 0)
-    positive_int("confirm", 0)
-    positive_int("confirm_episodes")
-    positive_int("horizon", 0)
-    positive_int("branch_points")
-    positive_int("branch_hold")
-    positive_int("branch_horizon", 0)
-    if not isinstance(cfg["lam"], (int, float)) or cfg["lam"] < 0:
-        raise ConfigError(f"lam (λ) must be a number >= 0, got {cfg['lam']!r}")
-    if cfg["backend"] not in BACKENDS:
-        raise ConfigError(f"backend must be one of {', '.join(BACKENDS)}, got {cfg['backend']!r}")
+    """Each setting as the run schema allows it; a callable descriptor and the names
+    of the mutation weights as make_toolbox allows them."""
+    for keyword, value in cfg.items():
+        if keyword == "descriptor" and callable(value):
+            continue
+        validate(keyword, value)
     weights = cfg["mutation_weights"] or {}
     bad = set(weights) - set(MUTATIONS)
     if bad:
         raise ConfigError(
             f"unknown mutation(s) {', '.join(sorted(bad))}; allowed: {', '.join(MUTATIONS)}"
         )
-    if not (
-        isinstance(cfg["descriptor"], str)
-        and cfg["descriptor"] in ("structure", "behaviour")
-        or callable(cfg["descriptor"])
-    ):
-        raise ConfigError(
-            f"descriptor must be 'structure' or 'behaviour' (or a callable), "
-            f"got {cfg['descriptor']!r}"
-        )
 
 
-def _descriptor(spec: TaskSpec, space: SearchSpace, cfg: dict):
+def _descriptor(spec: TaskSpec, profile: TaskProfile, space: SearchSpace, cfg: dict):
     kind = cfg["descriptor"]
     if callable(kind):
         bins = cfg["bins"]
@@ -342,7 +257,7 @@ def _descriptor(spec: TaskSpec, space: SearchSpace, cfg: dict):
             raise ConfigError("a custom descriptor needs bins=... and a .ranges attribute")
         return kind, tuple(bins), tuple(kind.ranges)
     if kind == "behaviour":
-        dims = BEHAVIOUR_DIMS.get(spec.id, tuple(range(min(2, spec.obs_dim))))
+        dims = profile.behaviour_dims
         labels = tuple(spec.variable_name(d) for d in dims)
         ranges = tuple(_span(space.thresholds[d]) for d in dims)
         bins = tuple(cfg["bins"] or (10,) * len(dims))
@@ -359,11 +274,11 @@ def _span(values: Sequence[float]) -> tuple[float, float]:
     return (lo, hi) if hi > lo else (lo - 1.0, hi + 1.0)
 
 
-def _qd_offset(spec: TaskSpec) -> float:
+def _qd_offset(spec: TaskSpec, profile: TaskProfile) -> float:
     """The lowest return of the task where known (so QD scores are positive)."""
-    if spec.id in ("MountainCar-v0", "Acrobot-v1"):
-        return -float(spec.max_episode_steps)  # type: ignore[arg-type]
-    return 0.0
+    if profile.lowest_step_reward is None or spec.max_episode_steps is None:
+        return 0.0
+    return profile.lowest_step_reward * spec.max_episode_steps
 
 
 def _evaluate_one(individual: Policy, *, evaluator: Evaluator, seeds) -> tuple[float]:
