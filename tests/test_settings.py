@@ -37,6 +37,13 @@ def evolve_parser() -> argparse.ArgumentParser:
     return sub.choices["evolve"]
 
 
+def test_settings_are_of_a_known_kind_and_scope():
+    for s in SETTINGS.values():
+        assert s.kind in settings.KINDS and s.scope in settings.SCOPES, s.name
+        assert (s.kind == "choice") == bool(s.choices), s.name
+        assert s.in_run or not (s.flag or s.key), s.name
+
+
 def test_every_evolve_flag_comes_from_the_schema():
     actions = evolve_parser()._actions
     flags = {flag: action for action in actions for flag in action.option_strings}

@@ -1,12 +1,13 @@
 """The run schema: every setting of basil-gp declared once.
 
 A :class:`Setting` gives a setting's name, kind, default, help and allowed values, and
-where it applies: ``"run"`` (a :class:`~basil_gp.app.config.RunConfig` field, a TOML key and
-a ``basil evolve`` flag), ``"toolbox"`` (a keyword of :func:`~basil_gp.make_toolbox`)
-or ``"both"``. RunConfig's fields and checks, make_toolbox's keywords and checks, the
-TOML keys, the flags with their help and the settings reference of the documentation
-(:func:`reference_markdown`) are all made from :data:`SETTINGS`. A task's own values
-come from its profile (:data:`basil_gp.base.tasks.PROFILES`); a task on Gymnasium's envs gets
+where it applies: ``"run"`` (a :class:`~basil_gp.app.config.RunConfig` field, a TOML
+key and a ``basil evolve`` flag), ``"toolbox"`` (a keyword of
+:func:`~basil_gp.make_toolbox`) or ``"both"``. RunConfig's fields and checks,
+make_toolbox's keywords and checks, the TOML keys, the flags with their help and the
+settings reference of the documentation (:func:`reference_markdown`) are all made from
+:data:`SETTINGS`. A task's own values come from its profile
+(:data:`basil_gp.base.tasks.PROFILES`); a task on Gymnasium's envs gets
 :data:`basil_gp.base.tasks.GYMNASIUM_DEFAULTS`.
 
 Example:
