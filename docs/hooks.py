@@ -6,9 +6,11 @@
 - A link from a page to a file of the repository outside ``docs/`` (``../bench/X.md``,
   which GitHub's view of ``docs/`` follows) points to its page on the site where it has
   one (a notebook), else to the file in the repository.
-- ``<!-- settings-reference -->`` in a page becomes the settings reference generated from
-  the run schema (``reference_markdown`` of ``basil_gp.base.settings``), so the page cannot
-  drift from the flags, TOML keys and checks made of the same schema.
+- The region between ``<!-- settings-reference -->`` and ``<!-- /settings-reference -->``
+  of a page is written afresh from the run schema (``reference_markdown`` of
+  ``basil_gp.base.settings``), so the site cannot drift from the flags, TOML keys and
+  checks made of the same schema. ``python docs/hooks.py`` writes it into
+  ``docs/reference.md`` too, for readers of the repository (a test checks it is current).
 """
 
 from __future__ import annotations
@@ -44,16 +46,25 @@ def on_files(files, config):
     return files
 
 
-SETTINGS_REFERENCE = "<!-- settings-reference -->"
+SETTINGS_REFERENCE = re.compile(
+    r"(<!-- settings-reference -->\n).*?(<!-- /settings-reference -->)", re.S
+)
+REFERENCE_PAGE = ROOT / "docs" / "reference.md"
+
+
+def with_settings_reference(markdown: str) -> str:
+    """``markdown`` with its settings-reference region written from the run schema."""
+    from basil_gp.base.settings import reference_markdown
+
+    return SETTINGS_REFERENCE.sub(
+        lambda m: m.group(1) + reference_markdown().rstrip("\n") + "\n" + m.group(2), markdown
+    )
 
 
 def on_page_markdown(markdown: str, page, config, files) -> str:
     """The settings reference written in; links to files outside docs/ go to the
     repository."""
-    if SETTINGS_REFERENCE in markdown:
-        from basil_gp.base.settings import reference_markdown
-
-        markdown = markdown.replace(SETTINGS_REFERENCE, reference_markdown())
+    markdown = with_settings_reference(markdown)
     repo = config.get("repo_url", "").rstrip("/")
     here = posixpath.dirname(page.file.src_uri)
 
@@ -69,3 +80,7 @@ def on_page_markdown(markdown: str, page, config, files) -> str:
         return f"]({repo}/blob/main/{target}{anchor})"
 
     return _OUTSIDE_LINK.sub(outside, markdown)
+
+
+if __name__ == "__main__":
+    REFERENCE_PAGE.write_text(with_settings_reference(REFERENCE_PAGE.read_text()))

@@ -101,8 +101,11 @@ def test_the_reference_lists_every_setting_and_task():
     for task in tasks.PROFILES:
         assert f"| `{task}` |" in text
     page = (ROOT / "docs" / "reference.md").read_text()
-    assert "<!-- settings-reference -->" in page
-    assert "<!-- settings-reference -->" in (ROOT / "docs" / "hooks.py").read_text()
+    start, end = "<!-- settings-reference -->\n", "<!-- /settings-reference -->"
+    written = page.split(start)[1].split(end)[0]
+    assert written == text.rstrip("\n") + "\n", (
+        "docs/reference.md is not the schema's reference: run python docs/hooks.py"
+    )
 
 
 def test_help_shows_a_tasks_real_default(capsys):
