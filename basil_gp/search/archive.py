@@ -184,10 +184,10 @@ class MapElites:
         self.qd_score_offset = float(qd_score_offset)
         self._rng = random.Random(seed)
         self._elites: dict[Cell, Policy] = {}
-        self._fitness_sum = Fraction(0)  # exact, so the stats do not depend on the order
+        self._fitness_sum = 0  # exact (see _exact): the stats do not depend on the order
         self._best_cell: Cell | None = None
         self._ranked: list[Cell] | None = None  # the cells best first, until the next change
-        self._stats = self._current_stats()
+        self._stats: ArchiveStats | None = None  # made when read, until the next change
 
     # -- the container ---------------------------------------------------------------
     def __len__(self) -> int:
@@ -243,6 +243,8 @@ class MapElites:
     def stats(self) -> ArchiveStats:
         """Number of elites, coverage, QD scores, best and mean fitness; kept current by
         every add and clear, not computed when read."""
+        if self._stats is None:
+            self._stats = self._current_stats()
         return self._stats
 
     # -- insertion -------------------------------------------------------------------
@@ -258,7 +260,7 @@ class MapElites:
             raise ValueError(f"the descriptor gave {values}: every value must be finite")
         cell = []
         for value, n, (lo, hi) in zip(values, self.dims, self.ranges):
-            index = int(np.floor((value - lo) / (hi - lo) * n))
+            index = math.floor((value - lo) / (hi - lo) * n)
             cell.append(min(max(index, 0), n - 1))
         return tuple(cell), values
 
@@ -303,26 +305,26 @@ class MapElites:
     def clear(self) -> None:
         """Empty the archive."""
         self._elites.clear()
-        self._fitness_sum = Fraction(0)
+        self._fitness_sum = 0
         self._best_cell = None
         self._ranked = None
-        self._stats = self._current_stats()
+        self._stats = None
 
     def _put(self, elite: Policy) -> None:
         """Store ``elite`` in its ``cell`` (already checked) and bring the stats up to date."""
         cell = elite.cell
         old = self._elites.get(cell)
         self._elites[cell] = elite
-        self._fitness_sum += Fraction(elite.fitness.values[0])
+        self._fitness_sum += _exact(elite.fitness.values[0])
         if old is not None:
-            self._fitness_sum -= Fraction(old.fitness.values[0])
+            self._fitness_sum -= _exact(old.fitness.values[0])
         if self._best_cell == cell:
             if old is not None and elite.fitness.values[0] < old.fitness.values[0]:
                 self._best_cell = min(self._elites, key=self._rank)  # a refresh lowered it
         elif self._best_cell is None or self._rank(cell) < self._rank(self._best_cell):
             self._best_cell = cell
         self._ranked = None
-        self._stats = self._current_stats()
+        self._stats = None  # made again when next read
 
     def _rank(self, cell: Cell) -> tuple[float, Cell]:
         return (-self._elites[cell].fitness.values[0], cell)
@@ -331,14 +333,15 @@ class MapElites:
         n = len(self._elites)
         if n == 0 or self._best_cell is None:
             return ArchiveStats(0, 0.0, 0.0, 0.0, math.nan, math.nan)
-        qd_score = self._fitness_sum - n * Fraction(self.qd_score_offset)
+        total = Fraction(self._fitness_sum, _TINY_INVERSE)
+        qd_score = total - n * Fraction(self.qd_score_offset)
         return ArchiveStats(
             num_elites=n,
             coverage=n / self.cells,
             qd_score=float(qd_score),
             norm_qd_score=float(qd_score / self.cells),
             obj_max=float(self._elites[self._best_cell].fitness.values[0]),
-            obj_mean=float(self._fitness_sum / n),
+            obj_mean=float(total / n),
         )
 
     # -- queries ---------------------------------------------------------------------
@@ -586,3 +589,14 @@ def _episodes(policy: Policy) -> int:
 def _test(policy: Policy, key: str) -> float:
     test = getattr(policy, "test", None) or {}
     return float(test.get(key, math.nan))
+
+
+# Every finite float is a whole multiple of the smallest positive one, 2**-1074, so a sum
+# of fitnesses kept as an integer count of it is exact (and fast: one integer addition).
+_TINY_INVERSE = 1 << 1074
+
+
+def _exact(value: float) -> int:
+    """``value`` as a whole number of 2**-1074 (exactly)."""
+    numerator, denominator = value.as_integer_ratio()  # denominator: a power of two
+    return numerator * (_TINY_INVERSE // denominator)
