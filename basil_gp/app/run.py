@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from ..base.files import read_policy_text
 from ..engine.parallel import CHUNKS_PER_WORKER, chunk_size_for, n_workers
 from ..engine.rollouts import warm_up
 from ..language.policy import Policy
@@ -204,7 +205,7 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
     if not len(logbook):
         return False
     target = toolbox.target if config.target is None else config.target
-    _, stale = algorithms._progress_so_far(logbook, toolbox.evaluator.lam)
+    _, stale = algorithms.progress_so_far(logbook, toolbox.evaluator.lam)
     reached = target is not None and logbook[-1]["val"] >= target
     return bool(reached or (patience is not None and stale >= patience))
 
@@ -230,8 +231,6 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
 def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
     if not config.init:
         return toolbox.population(n=config.population)
-    from ..base.files import read_policy_text
-
     texts = [read_policy_text(path) for path in config.init]
     return toolbox.seed_population(texts, config.population)
 
@@ -243,8 +242,3 @@ def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:
     returns, _ = toolbox.evaluator.returns(elites, seeds, map=toolbox.map)
     for elite, row in zip(elites, returns):
         elite.test = {"mean": float(row.mean()), "std": float(row.std())}
-
-
-# -- artefacts ------------------------------------------------------------------------
-
-

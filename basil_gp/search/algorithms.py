@@ -225,7 +225,7 @@ def basil(
         logbook = tools.Logbook()
         logbook.header = LOG_FIELDS + (tuple(stats.fields) if stats else ())
     validated: dict = {}
-    best_score, stale = _progress_so_far(logbook, lam)
+    best_score, stale = progress_so_far(logbook, lam)
     size = len(population)
 
     for gen in range(start_gen, ngen + 1):
@@ -321,7 +321,7 @@ def _validation_mean(toolbox: BasilToolbox, policy: Policy, cache: dict) -> floa
     return cache[key]
 
 
-def _progress_so_far(logbook, lam: float) -> tuple[float, int]:
+def progress_so_far(logbook, lam: float) -> tuple[float, int]:
     """Best validation score and generations since it improved, from a logbook."""
     best, stale = -math.inf, 0
     for rec in logbook:

@@ -241,8 +241,9 @@ class MapElites:
 
     @property
     def stats(self) -> ArchiveStats:
-        """Number of elites, coverage, QD scores, best and mean fitness; kept current by
-        every add and clear, not computed when read."""
+        """Number of elites, coverage, QD scores, best and mean fitness. The sums behind
+        them are kept current by every add and clear, so reading costs no pass over the
+        elites (the record is made once after each change)."""
         if self._stats is None:
             self._stats = self._current_stats()
         return self._stats
