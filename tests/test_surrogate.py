@@ -105,6 +105,28 @@ def test_insertions_of_two_predicates_keep_within_each_trust_radius(data):
     assert any(len(p[0].predicates) == 2 for p in insertions(WEAK, s, tb.space, k=20))
 
 
+def shape(policy, start):
+    """Where ``policy`` inserted its rule into ``start``, its action and the variables
+    its condition reads."""
+    position = next(i for i, rule in enumerate(policy)
+                    if i >= len(start) or rule != start[i])
+    rule = policy[position]
+    return position, rule.action, tuple(sorted(p.dim for p in rule.predicates))
+
+
+def test_distinct_insertions_keep_the_best_rule_of_each_shape(data):
+    tb = make_toolbox("CartPole-v1", seed=0, max_predicates=2)
+    s = Surrogate(data, WEAK, lam=1.0)
+    every = insertions(WEAK, s, tb.space, k=10_000)
+    distinct = insertions(WEAK, s, tb.space, k=10_000, distinct=True)
+    shapes = [shape(p, WEAK) for p in distinct]
+    assert len(set(shapes)) == len(shapes) > 1
+    assert s.fitness(distinct[0]) == pytest.approx(s.fitness(every[0]), rel=1e-12)
+    for p in distinct:  # none of its shape does better
+        rivals = [s.fitness(q) for q in every if shape(q, WEAK) == shape(p, WEAK)]
+        assert all(s.fitness(p) >= f - 1e-9 for f in rivals)
+
+
 def test_a_full_rule_list_gets_no_insertions(data):
     tb = make_toolbox("CartPole-v1", seed=0, max_rules=1)
     assert insertions(WEAK, Surrogate(data, WEAK, lam=1.0), tb.space) == []
@@ -121,10 +143,10 @@ def test_the_halves_of_a_split_keep_every_point(data):
 
 def test_iterate_improves_a_weak_policy_and_says_so():
     tb = make_toolbox("CartPole-v1", seed=0)
-    better, record = iterate(WEAK, tb, episodes=8, race=20)
+    better, record = iterate(WEAK, tb, episodes=8, race=(10, 30))
     assert set(record) == {"move", "predicted", "gain", "accepted"}
     assert record["accepted"] and record["gain"] > 0
-    assert better is not WEAK and better.n_episodes == 40
+    assert better is not WEAK and better.n_episodes == 30
     assert better.mean_return > 100  # WEAK lasts about 40 steps
 
 
@@ -160,7 +182,7 @@ def test_an_iterated_policy_joins_a_behavioural_archive_where_it_behaves():
 def test_a_task_without_a_kernel_gets_policy_iteration_by_default():
     lander = task_defaults("LunarLander-v3")
     assert (lander["iterate_every"], lander["branch_hold"], lander["branch_horizon"]) == (
-        1, 15, 60)
+        1, 15, 0)
     assert task_defaults("CartPole-v1")["iterate_every"] == 0
 
     import gymnasium as gym

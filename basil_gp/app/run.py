@@ -239,6 +239,8 @@ def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:
     """The held-out test of the ``limit`` fittest elites (in archive.json): it costs as
     many episodes per elite as the best policy's, so only a few on Gymnasium's envs."""
     elites = archive.top(limit)
+    if not elites:
+        return
     returns, _ = toolbox.evaluator.returns(elites, seeds, map=toolbox.map)
     for elite, row in zip(elites, returns):
         elite.test = {"mean": float(row.mean()), "std": float(row.std())}

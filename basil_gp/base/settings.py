@@ -26,7 +26,7 @@ from typing import Any
 
 from .checks import check_int
 from .errors import ConfigError
-from .tasks import GYMNASIUM_DEFAULTS, HOLD_SECONDS, HORIZON_SECONDS, PROFILES
+from .tasks import GYMNASIUM_DEFAULTS, HOLD_SECONDS, PROFILES
 
 KINDS = ("int", "float", "choice", "text", "texts", "table", "any")
 SCOPES = ("run", "toolbox", "both")
@@ -205,7 +205,8 @@ _ALL = (
     _s("test_episodes", "int", 1000, "held-out test episodes (seeds 1,000,000 + i) of the "
        "report", scope="run", minimum=1, metavar="N"),
     _s("test_elites", "int", 50, "held-out test of only the N fittest elites in "
-       "archive.json", scope="run", minimum=1, per_task=True, metavar="N"),
+       "archive.json; 0: of none but the best policy", scope="run", minimum=0,
+       per_task=True, metavar="N"),
     _s("checkpoint_every", "int", 10, "write a checkpoint every N generations",
        scope="run", minimum=1, metavar="N"),
     _s("workers", "int", 1, "local worker processes", scope="run", minimum=1,
@@ -240,8 +241,7 @@ _ALL = (
        "over", scope="toolbox", minimum=1, per_task=True,
        gymnasium_text=f"{HOLD_SECONDS:g} s of simulated time"),
     _s("branch_horizon", "int", 0, "steps a branched action's value counts after it; "
-       "0: to the episode's end", scope="toolbox", minimum=0, per_task=True,
-       gymnasium_text=f"{HORIZON_SECONDS:g} s of simulated time"),
+       "0: to the episode's end", scope="toolbox", minimum=0, per_task=True),
     _s("backend", "choice", "auto", "how native kernels run: auto (compiled where "
        "possible), numba (compiled, or an error), numpy, or gymnasium (Gymnasium's own "
        "envs); the returns are the same", scope="toolbox",

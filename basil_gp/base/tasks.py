@@ -415,42 +415,40 @@ def get_task(
 # A task on Gymnasium's own envs (no native kernel: LunarLander-v3, any task a user
 # brings) costs about a hundred times more a generation (LunarLander-v3: 60 policies x
 # 20 episodes and a round of policy iteration, about 15 s on two cores), so it gets a
-# smaller run, a held-out test of only the fittest few elites (a thousand episodes cost
-# minutes), one worker process per core and, instead of the genetic algorithm's edits
+# smaller run, a held-out test of the best policy alone (a thousand episodes cost a
+# minute an elite), one worker process per core and, instead of the genetic algorithm's edits
 # tuned for the native tasks, policy iteration on action values every generation,
 # branching at 24 points of each episode, spread over it.
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
-    population=60, generations=35, test_elites=5, iterate_every=1, branch_points=24
+    population=60, generations=35, test_elites=0, iterate_every=1, branch_points=24,
+    # a branch's value counts to the episode's end: policy iteration's proposals race on
+    # real episodes, and whole-episode values rank the rule that really gains higher
+    # among them (LunarLander-v3, bench/surrogate_study.py: the braking rule that lands
+    # half the episodes found with them, not with values counted 60 steps after)
+    branch_horizon=0,
 )
 # A branched action is held this long (simulated seconds) before the policy takes over:
 # at 50 steps a second, one step's advantage is too small to learn from.
 HOLD_SECONDS = 0.3
-# ...and its value counts this long after: cheaper than the whole episode, and less noisy
-# where what follows is chaotic (LunarLander-v3: the same candidates gained 20-30 points
-# on real episodes, against 7-14 with whole-episode values)
-HORIZON_SECONDS = 1.2
 
 
 def derived_defaults(spec: TaskSpec, *, native: bool) -> dict[str, Any]:
     """The defaults a task gets by one rule from where it runs: none on a native
     kernel (the schema's defaults are those), else :data:`GYMNASIUM_DEFAULTS`, every
     core as workers, and each branched action held ``HOLD_SECONDS`` of simulated time
-    (the env's ``render_fps``; one step where it has none), its value counting
-    ``HORIZON_SECONDS`` after it (the whole episode where the env has no fps).
+    (the env's ``render_fps``; one step where it has none).
 
     Example:
         >>> derived_defaults(get_task("CartPole-v1"), native=True)
         {}
         >>> d = derived_defaults(get_task("CartPole-v1"), native=False)
         >>> d["population"], d["iterate_every"], d["branch_hold"], d["branch_horizon"]
-        (60, 1, 15, 60)
+        (60, 1, 15, 0)
     """
     if native:
         return {}
     hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
-    horizon = round(HORIZON_SECONDS * spec.fps) if spec.fps else 0
-    return {**GYMNASIUM_DEFAULTS, "workers": os.cpu_count() or 1, "branch_hold": hold,
-            "branch_horizon": horizon}
+    return {**GYMNASIUM_DEFAULTS, "workers": os.cpu_count() or 1, "branch_hold": hold}
 
 
 def task_profile(task: str | TaskSpec | Callable[[], Any], *, native: bool) -> TaskProfile:

@@ -384,9 +384,10 @@ def branch_settings(toolbox) -> dict:
     return settings
 
 
-def _race(pool, seeds, toolbox, significance: float):
+def _race(pool, seeds, toolbox, significance: float, stages=RACE, halving: int = HALVING):
     """Race ``pool[1:]`` against ``pool[0]`` on the same episodes: all run the first
-    ``RACE[0]`` of ``seeds``, the better ``1 / HALVING`` go on to ``RACE[1]``, and so on.
+    ``stages[0]`` of ``seeds``, the better ``1 / halving`` go on to ``stages[1]``, and
+    so on.
 
     Returns:
         ``(index, bound, returns)``: the finalist whose paired gain in fitness over
@@ -398,11 +399,11 @@ def _race(pool, seeds, toolbox, significance: float):
     alive = list(range(len(pool)))  # the rows of ``returns``
     returns = np.zeros((len(pool), 0))
     done = 0
-    for stage, upto in enumerate(RACE):
+    for stage, upto in enumerate(stages):
         more, _ = evaluator.returns([pool[j] for j in alive], seeds[done:upto], map=toolbox.map)
         returns, done = np.concatenate([returns, more], axis=1), upto
-        if stage < len(RACE) - 1:
-            keep = max(1, -(-(len(alive) - 1) // HALVING))
+        if stage < len(stages) - 1:
+            keep = max(1, -(-(len(alive) - 1) // halving))
             order = _ranked([pool[j] for j in alive], returns, lam)[:keep]
             alive = [alive[0], *(alive[j] for j in order)]
             returns = returns[[0, *order]]

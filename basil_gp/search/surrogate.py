@@ -175,6 +175,7 @@ def insertions(
     *,
     trust: Sequence[float] = (1.0,),
     k: int = 8,
+    distinct: bool = False,
 ) -> list[Policy]:
     """The ``k`` best policies, by ``surrogate``'s fitness, made by inserting one rule
     into ``policy``, for each trust radius in ``trust``.
@@ -186,6 +187,13 @@ def insertions(
     advantages over a mask, and all conditions of a position and action are scored
     by one matrix product. The random operators of :func:`surrogate_search` rarely
     draw the one rule of thousands that brakes near the ground; this finds it.
+
+    Args:
+        distinct: keep only the best rule of each shape (position, action and the
+            variables its condition reads) within a radius: the surrogate's best few
+            are otherwise the same rule with neighbouring thresholds, and the rule that
+            really gains is often further down (a first-order estimate misjudges how
+            far a new rule moves the states visited).
 
     Returns:
         Up to ``k`` policies per radius that gain by the surrogate (best first), none
@@ -205,6 +213,9 @@ def insertions(
     adv = (q - surrogate._own_q[:, None]) * (surrogate.weight / surrogate.n_episodes)[:, None]
     pairs = space.max_predicates >= 2
     upper = np.triu(np.ones((len(preds), len(preds)), dtype=bool), 1) if pairs else None
+    dims = np.array([p.dim for p in preds])
+    blocks = [(np.flatnonzero(dims == a), np.flatnonzero(dims == b))
+              for a in np.unique(dims) for b in np.unique(dims) if a <= b]
     open_ = ~np.zeros(n, dtype=bool)  # states no rule before the insertion point decides
     found: list[tuple[float, float, int, tuple[Predicate, ...], int]] = []
     for position in range(len(policy) + 1):
@@ -219,8 +230,11 @@ def insertions(
                 share2 = ((m * changes) @ m.T) / n
                 for radius in trust:  # the best pairs within each radius
                     keep = upper & (gain2 > 0) & (share2 <= radius)
-                    best = np.argsort(-np.where(keep, gain2, -np.inf), axis=None)[: 2 * k]
-                    for a, b in zip(*np.unravel_index(best, gain2.shape)):
+                    scores = np.where(keep, gain2, -np.inf)
+                    picks = (_best_per_block(scores, blocks) if distinct else
+                             zip(*np.unravel_index(np.argsort(-scores, axis=None)[: 2 * k],
+                                                   scores.shape)))
+                    for a, b in picks:
                         if keep[a, b]:
                             found.append((gain2[a, b], share2[a, b], position,
                                           (preds[a], preds[b]), action))
@@ -229,9 +243,10 @@ def insertions(
     found.sort(key=lambda item: -item[0])
     out, seen = [], {surrogate.own.tobytes()}
     for radius in trust:
-        taken = 0
+        taken, shapes = 0, set()
         for _, share, position, condition, action in found:
-            if share > radius:
+            shape = (position, action, tuple(sorted(p.dim for p in condition)))
+            if share > radius or (distinct and shape in shapes):
                 continue
             rules = list(policy)
             rules.insert(position, Rule(condition, action))
@@ -240,10 +255,23 @@ def insertions(
             if key in seen:
                 continue
             seen.add(key)
+            shapes.add(shape)
             out.append(candidate)
             taken += 1
             if taken == k:
                 break
+    return out
+
+
+def _best_per_block(scores: np.ndarray, blocks) -> list[tuple[int, int]]:
+    """The best cell of each block ``(rows, columns)`` of ``scores`` (a pair of
+    variables' predicates)."""
+    out = []
+    for rows, cols in blocks:
+        block = scores[np.ix_(rows, cols)]
+        if block.size:
+            a, b = np.unravel_index(int(np.argmax(block)), block.shape)
+            out.append((int(rows[a]), int(cols[b])))
     return out
 
 
@@ -292,7 +320,12 @@ TRUST = (0.02, 0.05, 0.1)  # shares of the recorded states a proposal may act ot
 # ...for one-rule insertions, wider: on LunarLander-v3 the rule that turns a hovering
 # policy into one that lands half its episodes (bench/lunarlander_components.py, B2 on
 # B1+A: -5.55 to 100.67) acts otherwise on 14 % of the recorded states
-INSERT_TRUST = (0.05, 0.1, 0.2, 0.3)
+INSERT_TRUST = (0.05, 0.1, 0.2, 0.3, 0.5)
+# Episodes the proposals still in a round's race have run, stage by stage (a quarter go
+# on each time): the surrogate ranks the rule that really gains only about tenth of
+# forty on LunarLander-v3 (bench/surrogate_study.py), so many proposals get a few real
+# episodes each rather than a few proposals many
+ITERATE_RACE = (10, 40, 100)
 
 
 def iterate(
@@ -301,64 +334,61 @@ def iterate(
     *,
     key: int = 0,
     episodes: int = 16,
-    race: int = 40,
     trust: Sequence[float] = TRUST,
     insert_trust: Sequence[float] = INSERT_TRUST,
-    proposals: int = 4,
+    proposals: int = 32,
+    race: Sequence[int] = ITERATE_RACE,
     significance: float = 1.5,
 ):
     """One round of rollout-based policy iteration from ``policy``, with the rule list
     as the learner.
 
     Record :func:`~basil_gp.engine.branch_values` on ``episodes`` fresh episodes (the
-    toolbox's ``branch_points`` and ``branch_hold``); on half of them, run
+    toolbox's ``branch_points``, ``branch_hold`` and ``branch_horizon``); run
     :func:`surrogate_search` once for each trust radius in ``trust`` (the most a
     proposal may change of the recorded decisions: a first-order estimate holds only
-    near ``policy``), and :func:`insertions` with the radii ``insert_trust``; rank the
-    proposals by their surrogate fitness on the other half
-    (free of the search's own noise); race the ``proposals`` best that gain there
-    against ``policy`` on ``race`` fresh episodes, paired, and the leader on ``race``
-    more. The leader replaces ``policy`` only if its paired gain in fitness, less
-    ``significance`` standard errors, is above zero. Episodes come from
-    :func:`~basil_gp.search.evaluator.improve_seeds` (below 500,000).
+    near ``policy``), and :func:`insertions` of distinct shapes with the radii
+    ``insert_trust``; race the ``proposals`` best by the surrogate against ``policy``
+    on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter go on to
+    ``race[1]``, and so on. The finalist with the best lower bound replaces ``policy``
+    only if its paired gain in fitness, less ``significance`` standard errors, is above
+    zero. Episodes come from :func:`~basil_gp.search.evaluator.improve_seeds` (below
+    500,000).
 
     Returns:
         ``(policy, record)``: the better policy (its fitness from the race) or
         ``policy`` itself, and ``dict(move="iterate", predicted, gain, accepted)``.
     """
     from ..engine import branch_values
-    from .edits import _set_fitness, _significant_best, branch_settings
+    from .edits import _race, _set_fitness, branch_settings
     from .evaluator import improve_seeds
 
     lam = toolbox.evaluator.lam
-    branch, check = improve_seeds(toolbox.seed, 0, episodes, 2 * race, key=key)
+    branch, check = improve_seeds(toolbox.seed, 0, episodes, race[-1], key=key)
     data = branch_values(policy, toolbox.spec, branch, map=toolbox.map,
                          **branch_settings(toolbox))
-    fit, held = split(data, 0), split(data, 1)
-    held_out = Surrogate(held, policy, lam)
+    surrogate = Surrogate(data, policy, lam)
     found: dict[bytes, Policy] = {}
     for radius in trust:
-        for p in surrogate_search(policy, Surrogate(fit, policy, lam, radius), toolbox):
-            found.setdefault(held_out.actions(p).tobytes(), p)
-    for p in insertions(policy, Surrogate(fit, policy, lam), toolbox.space, trust=insert_trust):
-        found.setdefault(held_out.actions(p).tobytes(), p)
-    ranked = sorted(found.values(), key=held_out.fitness, reverse=True)
-    pool = [p for p in ranked if held_out.fitness(p) > 0][:proposals]
-    record = dict(move="iterate", predicted=held_out.fitness(pool[0]) if pool else 0.0,
+        bounded = Surrogate(data, policy, lam, radius)
+        for p in surrogate_search(policy, bounded, toolbox):
+            found.setdefault(surrogate.actions(p).tobytes(), p)
+    for p in insertions(policy, surrogate, toolbox.space, trust=insert_trust, k=proposals,
+                        distinct=True):
+        found.setdefault(surrogate.actions(p).tobytes(), p)
+    ranked = sorted(found.values(), key=surrogate.fitness, reverse=True)
+    pool = [p for p in ranked if surrogate.fitness(p) > 0][:proposals]
+    record = dict(move="iterate", predicted=surrogate.fitness(pool[0]) if pool else 0.0,
                   gain=0.0, accepted=False)
     if not pool:
         return policy, record
-    returns, _ = toolbox.evaluator.returns([policy, *pool], check[:race], map=toolbox.map)
-    lead, _ = _significant_best([policy, *pool], returns, lam, 1.0)
-    if not lead:
-        return policy, record
-    more, _ = toolbox.evaluator.returns([policy, pool[lead - 1]], check[race:], map=toolbox.map)
-    pair = np.concatenate([returns[[0, lead]], more], axis=1)
-    pick, bound = _significant_best([policy, pool[lead - 1]], pair, lam, significance)
+    pick, bound, returns = _race([policy, *pool], check, toolbox, significance,
+                                 stages=race, halving=4)
     record["gain"] = bound
     if not pick:
         return policy, record
-    better = pool[lead - 1]
-    _set_fitness(better, pair[1], toolbox.evaluator)
+    better = pool[pick - 1]
+    _set_fitness(better, returns, toolbox.evaluator)
     record["accepted"] = True
+    record["predicted"] = surrogate.fitness(better)
     return better, record

@@ -72,16 +72,14 @@ def derived_defaults(spec: TaskSpec) -> dict:
     iteration on action values every generation (``iterate_every=1``), branching at
     ``branch_points`` points of each episode and holding each action
     :data:`~basil_gp.base.tasks.HOLD_SECONDS` of simulated time (the env's ``render_fps``;
-    one step where it has none), each value counting
-    :data:`~basil_gp.base.tasks.HORIZON_SECONDS` after it (the whole episode where the env
-    has no fps). Tasks with a native kernel keep the genetic algorithm and edits they
-    are tuned for.
+    one step where it has none), each value counting to the episode's end. Tasks with
+    a native kernel keep the genetic algorithm and edits they are tuned for.
 
     Example:
         >>> derived_defaults(get_task("CartPole-v1"))
         {}
         >>> derived_defaults(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}))
-        {'iterate_every': 1, 'branch_points': 24, 'branch_hold': 15, 'branch_horizon': 60}
+        {'iterate_every': 1, 'branch_points': 24, 'branch_horizon': 0, 'branch_hold': 15}
     """
     derived = tasks.derived_defaults(spec, native=task_kernel(spec) is not None)
     return {k: v for k, v in derived.items() if k in BASE_DEFAULTS}
