@@ -13,7 +13,14 @@ from basil_gp import get_task, make_toolbox, parse
 from basil_gp.engine import branch_values
 from basil_gp.language.policy import Policy, Predicate, Rule
 from basil_gp.search.algorithms import basil
-from basil_gp.search.surrogate import Surrogate, insertions, iterate, split, surrogate_search
+from basil_gp.search.surrogate import (
+    Surrogate,
+    _shortlist,
+    insertions,
+    iterate,
+    split,
+    surrogate_search,
+)
 from basil_gp.search.toolbox import derived_defaults, task_defaults
 
 WEAK = parse("if s[2] > 0.0 then 1 else 0")  # CartPole: about 40 steps
@@ -125,6 +132,20 @@ def test_distinct_insertions_keep_the_best_rule_of_each_shape(data):
     for p in distinct:  # none of its shape does better
         rivals = [s.fitness(q) for q in every if shape(q, WEAK) == shape(p, WEAK)]
         assert all(s.fitness(p) >= f - 1e-9 for f in rivals)
+
+
+def test_the_shortlist_takes_a_share_from_every_source_then_the_best_of_the_rest(data):
+    tb = make_toolbox("CartPole-v1", seed=0, max_predicates=2)
+    s = Surrogate(data, WEAK, lam=1.0)
+    strong = insertions(WEAK, s, tb.space, k=40)
+    weak = sorted(strong, key=s.fitness)[:3]  # a source that gains, but least
+    pool = _shortlist(s, [strong, weak, []], 9)
+    keys = [s.actions(p).tobytes() for p in pool]
+    assert len(pool) == 9 and len(set(keys)) == 9
+    assert all(any(s.actions(w).tobytes() == k for k in keys) for w in weak)
+    fitness = [s.fitness(p) for p in pool]
+    assert fitness == sorted(fitness, reverse=True) and min(fitness) > 0
+    assert _shortlist(s, [[WEAK], []], 4) == []  # no gain, no proposal
 
 
 def test_a_full_rule_list_gets_no_insertions(data):

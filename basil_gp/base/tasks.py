@@ -413,18 +413,22 @@ def get_task(
 
 
 # A task on Gymnasium's own envs (no native kernel: LunarLander-v3, any task a user
-# brings) costs about a hundred times more a generation (LunarLander-v3: 60 policies x
-# 20 episodes and a round of policy iteration, about 15 s on two cores), so it gets a
+# brings) costs about a hundred times more a generation (LunarLander-v3: 30 policies x
+# 20 episodes and a round of policy iteration, 25-50 s on two cores), so it gets a
 # smaller run, a held-out test of the best policy alone (a thousand episodes cost a
-# minute an elite), one worker process per core and, instead of the genetic algorithm's edits
-# tuned for the native tasks, policy iteration on action values every generation,
-# branching at 24 points of each episode, spread over it.
+# minute an elite), one worker process per core and, instead of the genetic algorithm's
+# edits tuned for the native tasks, policy iteration on action values every generation,
+# branching at 24 points of each episode, spread over it. Policy iteration is what
+# climbs there, so the population is small: on LunarLander-v3 a population of 60 spent
+# two thirds of each generation on the genetic algorithm and its best policy reached 58
+# in 35 generations; with 30, 166 in 18 (bench/RESULTS.md).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
-    population=60, generations=35, test_elites=0, iterate_every=1, branch_points=24,
+    population=30, generations=14, test_elites=0, iterate_every=1, branch_points=24,
     # a branch's value counts to the episode's end: policy iteration's proposals race on
     # real episodes, and whole-episode values rank the rule that really gains higher
-    # among them (LunarLander-v3, bench/surrogate_study.py: the braking rule that lands
-    # half the episodes found with them, not with values counted 60 steps after)
+    # among them (LunarLander-v3, bench/lunarlander_proposals.py: from a hovering policy
+    # the braking rule that lands half the episodes wins the race with them, +119.7,
+    # and with values counted 60 steps after a weaker one, +74.2)
     branch_horizon=0,
 )
 # A branched action is held this long (simulated seconds) before the policy takes over:

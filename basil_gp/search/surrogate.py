@@ -347,9 +347,12 @@ def iterate(
     toolbox's ``branch_points``, ``branch_hold`` and ``branch_horizon``); run
     :func:`surrogate_search` once for each trust radius in ``trust`` (the most a
     proposal may change of the recorded decisions: a first-order estimate holds only
-    near ``policy``), and :func:`insertions` of distinct shapes with the radii
-    ``insert_trust``; race the ``proposals`` best by the surrogate against ``policy``
-    on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter go on to
+    near ``policy``), :func:`insertions` of distinct shapes with the radii
+    ``insert_trust``, and the advantage-guided edits of
+    :func:`~basil_gp.search.edits.propose` (a rule replaced, removed or split, the
+    fallback changed: the moves left where the rule list is full); race the
+    ``proposals`` best by the surrogate, a third of them from each of the three, against
+    ``policy`` on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter go on to
     ``race[1]``, and so on. The finalist with the best lower bound replaces ``policy``
     only if its paired gain in fitness, less ``significance`` standard errors, is above
     zero. Episodes come from :func:`~basil_gp.search.evaluator.improve_seeds` (below
@@ -360,7 +363,7 @@ def iterate(
         ``policy`` itself, and ``dict(move="iterate", predicted, gain, accepted)``.
     """
     from ..engine import branch_values
-    from .edits import _race, _set_fitness, branch_settings
+    from .edits import _race, _set_fitness, branch_settings, propose
     from .evaluator import improve_seeds
 
     lam = toolbox.evaluator.lam
@@ -368,16 +371,12 @@ def iterate(
     data = branch_values(policy, toolbox.spec, branch, map=toolbox.map,
                          **branch_settings(toolbox))
     surrogate = Surrogate(data, policy, lam)
-    found: dict[bytes, Policy] = {}
-    for radius in trust:
-        bounded = Surrogate(data, policy, lam, radius)
-        for p in surrogate_search(policy, bounded, toolbox):
-            found.setdefault(surrogate.actions(p).tobytes(), p)
-    for p in insertions(policy, surrogate, toolbox.space, trust=insert_trust, k=proposals,
-                        distinct=True):
-        found.setdefault(surrogate.actions(p).tobytes(), p)
-    ranked = sorted(found.values(), key=surrogate.fitness, reverse=True)
-    pool = [p for p in ranked if surrogate.fitness(p) > 0][:proposals]
+    searched = [p for radius in trust
+                for p in surrogate_search(policy, Surrogate(data, policy, lam, radius), toolbox)]
+    inserted = insertions(policy, surrogate, toolbox.space, trust=insert_trust, k=proposals,
+                          distinct=True)
+    edited = [e.policy for e in propose(policy, data, toolbox.space, lam, k=proposals)]
+    pool = _shortlist(surrogate, [searched, inserted, edited], proposals)
     record = dict(move="iterate", predicted=surrogate.fitness(pool[0]) if pool else 0.0,
                   gain=0.0, accepted=False)
     if not pool:
@@ -392,3 +391,29 @@ def iterate(
     record["accepted"] = True
     record["predicted"] = surrogate.fitness(better)
     return better, record
+
+
+def _shortlist(surrogate: Surrogate, sources: list[list[Policy]], k: int) -> list[Policy]:
+    """The ``k`` policies of ``sources`` that gain most by ``surrogate``: the best
+    ``k // len(sources)`` of each source, then the best of the rest; policies acting
+    alike on every recorded state count once, and none that does not gain."""
+    ranked = [sorted((p for p in source if surrogate.fitness(p) > 0),
+                     key=surrogate.fitness, reverse=True) for source in sources]
+    chosen: dict[bytes, Policy] = {}
+    share = k // max(len(sources), 1)
+    rest = []
+    for source in ranked:
+        taken = 0
+        for p in source:
+            key = surrogate.actions(p).tobytes()
+            if key in chosen:
+                continue
+            if taken < share:
+                chosen[key], taken = p, taken + 1
+            else:
+                rest.append(p)
+    for p in sorted(rest, key=surrogate.fitness, reverse=True):
+        if len(chosen) >= k:
+            break
+        chosen.setdefault(surrogate.actions(p).tobytes(), p)
+    return sorted(chosen.values(), key=surrogate.fitness, reverse=True)
