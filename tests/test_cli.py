@@ -108,6 +108,16 @@ def test_evolve_writes_every_artefact_and_show_reads_them(tmp_path):
     assert again.returncode == 2 and "already holds a CartPole-v1 run" in again.stderr
 
 
+def test_evolve_with_no_elites_tested_tests_the_best_policy_alone(tmp_path):
+    out_dir = tmp_path / "run"
+    out = basil("evolve", "CartPole-v1", "--seed", "1", "--out", out_dir, *FAST,
+                "--test-elites", "0")
+    assert out.returncode == 0, out.stderr
+    assert "test return" in out.stdout
+    archive = json.loads((out_dir / "archive.json").read_text())
+    assert archive["elites"] and not any("test" in e for e in archive["elites"])
+
+
 def test_resume_after_sigkill_gives_the_uninterrupted_archive(tmp_path):
     args = ["--population", "60", "--generations", "14", "--episodes", "4",
             "--test-episodes", "20", "--validation-episodes", "20", "--target", "1e9",

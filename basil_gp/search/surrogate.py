@@ -322,8 +322,8 @@ TRUST = (0.02, 0.05, 0.1)  # shares of the recorded states a proposal may act ot
 # B1+A: -5.55 to 100.67) acts otherwise on 14 % of the recorded states
 INSERT_TRUST = (0.05, 0.1, 0.2, 0.3, 0.5)
 # Episodes the proposals still in a round's race have run, stage by stage (a quarter go
-# on each time): the surrogate ranks the rule that really gains only about tenth of
-# forty on LunarLander-v3 (bench/surrogate_study.py), so many proposals get a few real
+# on each time): the surrogate ranks the rule that really gains about ninth of forty on
+# LunarLander-v3 (bench/lunarlander_proposals.py), so many proposals get a few real
 # episodes each rather than a few proposals many
 ITERATE_RACE = (10, 40, 100)
 
@@ -352,8 +352,8 @@ def iterate(
     :func:`~basil_gp.search.edits.propose` (a rule replaced, removed or split, the
     fallback changed: the moves left where the rule list is full); race the
     ``proposals`` best by the surrogate, a third of them from each of the three, against
-    ``policy`` on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter go on to
-    ``race[1]``, and so on. The finalist with the best lower bound replaces ``policy``
+    ``policy`` on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter
+    go on to ``race[1]``, and so on. The finalist with the best lower bound replaces ``policy``
     only if its paired gain in fitness, less ``significance`` standard errors, is above
     zero. Episodes come from :func:`~basil_gp.search.evaluator.improve_seeds` (below
     500,000).
