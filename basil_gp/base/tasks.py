@@ -423,7 +423,7 @@ def get_task(
 # two thirds of each generation on the genetic algorithm and its best policy reached 58
 # in 35 generations; with 30, 166 in 18 (bench/RESULTS.md).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
-    population=30, generations=14, test_elites=0, iterate_every=1, branch_points=24,
+    population=30, generations=20, test_elites=0, iterate_every=1, branch_points=24,
     # a branch's value counts to the episode's end: policy iteration's proposals race on
     # real episodes, and whole-episode values rank the rule that really gains higher
     # among them (LunarLander-v3, bench/lunarlander_proposals.py: from a hovering policy

@@ -348,11 +348,10 @@ def iterate(
     :func:`surrogate_search` once for each trust radius in ``trust`` (the most a
     proposal may change of the recorded decisions: a first-order estimate holds only
     near ``policy``), :func:`insertions` of distinct shapes with the radii
-    ``insert_trust``, and the advantage-guided edits of
+    ``insert_trust`` and, where the rule list is full, the advantage-guided edits of
     :func:`~basil_gp.search.edits.propose` (a rule replaced, removed or split, the
-    fallback changed: the moves left where the rule list is full); race the
-    ``proposals`` best by the surrogate, a third of them from each of the three, against
-    ``policy`` on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter
+    fallback changed); race the ``proposals`` best by the surrogate, an equal share of
+    them from each source, against ``policy`` on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter
     go on to ``race[1]``, and so on. The finalist with the best lower bound replaces ``policy``
     only if its paired gain in fitness, less ``significance`` standard errors, is above
     zero. Episodes come from :func:`~basil_gp.search.evaluator.improve_seeds` (below
@@ -375,8 +374,11 @@ def iterate(
                 for p in surrogate_search(policy, Surrogate(data, policy, lam, radius), toolbox)]
     inserted = insertions(policy, surrogate, toolbox.space, trust=insert_trust, k=proposals,
                           distinct=True)
-    edited = [e.policy for e in propose(policy, data, toolbox.space, lam, k=proposals)]
-    pool = _shortlist(surrogate, [searched, inserted, edited], proposals)
+    sources = [searched, inserted]
+    if len(policy) >= toolbox.space.max_rules:  # no room for an insertion: edit a rule
+        sources.append([e.policy for e in propose(policy, data, toolbox.space, lam,
+                                                  k=proposals)])
+    pool = _shortlist(surrogate, sources, proposals)
     record = dict(move="iterate", predicted=surrogate.fitness(pool[0]) if pool else 0.0,
                   gain=0.0, accepted=False)
     if not pool:
