@@ -171,6 +171,12 @@ def test_iterate_improves_a_weak_policy_and_says_so():
     assert better.mean_return > 100  # WEAK lasts about 40 steps
 
 
+def test_iterate_edits_a_full_rule_list():
+    tb = make_toolbox("CartPole-v1", seed=0, max_rules=1)  # WEAK is full: no insertion
+    better, record = iterate(WEAK, tb, episodes=8, race=(10, 30))
+    assert record["accepted"] and len(better) == 1 and better.mean_return > 100
+
+
 def test_the_algorithm_iterates_every_k_generations_and_breeds_from_the_result():
     tb = make_toolbox("CartPole-v1", seed=1, iterate_every=2)
     calls = []

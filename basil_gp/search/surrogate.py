@@ -351,11 +351,11 @@ def iterate(
     ``insert_trust`` and, where the rule list is full, the advantage-guided edits of
     :func:`~basil_gp.search.edits.propose` (a rule replaced, removed or split, the
     fallback changed); race the ``proposals`` best by the surrogate, an equal share of
-    them from each source, against ``policy`` on fresh episodes, paired: all run ``race[0]`` episodes, the best quarter
-    go on to ``race[1]``, and so on. The finalist with the best lower bound replaces ``policy``
-    only if its paired gain in fitness, less ``significance`` standard errors, is above
-    zero. Episodes come from :func:`~basil_gp.search.evaluator.improve_seeds` (below
-    500,000).
+    them from each source, against ``policy`` on fresh episodes, paired: all run
+    ``race[0]`` episodes, the best quarter go on to ``race[1]``, and so on. The
+    finalist with the best lower bound replaces ``policy`` only if its paired gain in
+    fitness, less ``significance`` standard errors, is above zero. Episodes come from
+    :func:`~basil_gp.search.evaluator.improve_seeds` (below 500,000).
 
     Returns:
         ``(policy, record)``: the better policy (its fitness from the race) or
