@@ -105,7 +105,7 @@ class RunConfig:
         Example:
             >>> c = RunConfig(env="LunarLander-v3", generations=10).with_defaults()
             >>> c.population, c.generations, c.test_elites
-            (60, 10, 5)
+            (30, 10, 0)
             >>> RunConfig(env="MountainCar-v0").with_defaults().patience
             120
         """

@@ -427,8 +427,8 @@ GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     # a branch's value counts to the episode's end: policy iteration's proposals race on
     # real episodes, and whole-episode values rank the rule that really gains higher
     # among them (LunarLander-v3, bench/lunarlander_proposals.py: from a hovering policy
-    # the braking rule that lands half the episodes wins the race with them, +119.7,
-    # and with values counted 60 steps after a weaker one, +74.2)
+    # the braking rule that lands half the episodes, +99.9, is the surrogate's 7th of
+    # 40 with them, its 10th with values counted 60 steps after)
     branch_horizon=0,
 )
 # A branched action is held this long (simulated seconds) before the policy takes over:
@@ -447,7 +447,7 @@ def derived_defaults(spec: TaskSpec, *, native: bool) -> dict[str, Any]:
         {}
         >>> d = derived_defaults(get_task("CartPole-v1"), native=False)
         >>> d["population"], d["iterate_every"], d["branch_hold"], d["branch_horizon"]
-        (60, 1, 15, 0)
+        (30, 1, 15, 0)
     """
     if native:
         return {}

@@ -322,7 +322,7 @@ TRUST = (0.02, 0.05, 0.1)  # shares of the recorded states a proposal may act ot
 # B1+A: -5.55 to 100.67) acts otherwise on 14 % of the recorded states
 INSERT_TRUST = (0.05, 0.1, 0.2, 0.3, 0.5)
 # Episodes the proposals still in a round's race have run, stage by stage (a quarter go
-# on each time): the surrogate ranks the rule that really gains about ninth of forty on
+# on each time): the surrogate ranks the rule that really gains 7th of forty on
 # LunarLander-v3 (bench/lunarlander_proposals.py), so many proposals get a few real
 # episodes each rather than a few proposals many
 ITERATE_RACE = (10, 40, 100)
