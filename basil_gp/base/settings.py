@@ -430,7 +430,7 @@ def gymnasium_words(setting: Setting) -> str:
 
     Example:
         >>> gymnasium_words(SETTINGS["population"]), gymnasium_words(SETTINGS["workers"])
-        ('60', 'every core')
+        ('30', 'every core')
     """
     if setting.gymnasium_text:
         return setting.gymnasium_text
@@ -444,7 +444,7 @@ def help_text(setting: Setting) -> str:
 
     Example:
         >>> print(help_text(SETTINGS["population"]))
-        population size N (default 200; on Gymnasium's envs 60)
+        population size N (default 200; on Gymnasium's envs 30)
     """
     parts = []
     if setting.default_text:
