@@ -237,7 +237,7 @@ def _initial_population(config: RunConfig, toolbox) -> list[Policy]:
 
 def _test_elites(archive: MapElites, toolbox, seeds, limit: int) -> None:
     """The held-out test of the ``limit`` fittest elites (in archive.json): it costs as
-    many episodes per elite as the best policy's, so only a few on Gymnasium's envs."""
+    many episodes per elite as the best policy's, so none on Gymnasium's envs."""
     elites = archive.top(limit)
     if not elites:
         return
