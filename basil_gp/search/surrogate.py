@@ -383,8 +383,7 @@ def iterate(
                   gain=0.0, accepted=False)
     if not pool:
         return policy, record
-    pick, bound, returns = _race([policy, *pool], check, toolbox, significance,
-                                 stages=race, halving=4)
+    pick, bound, returns = _race([policy, *pool], check, toolbox, significance, stages=race)
     record["gain"] = bound
     if not pick:
         return policy, record
@@ -399,23 +398,22 @@ def _shortlist(surrogate: Surrogate, sources: list[list[Policy]], k: int) -> lis
     """The ``k`` policies of ``sources`` that gain most by ``surrogate``: the best
     ``k // len(sources)`` of each source, then the best of the rest; policies acting
     alike on every recorded state count once, and none that does not gain."""
-    ranked = [sorted((p for p in source if surrogate.fitness(p) > 0),
-                     key=surrogate.fitness, reverse=True) for source in sources]
-    chosen: dict[bytes, Policy] = {}
     share = k // max(len(sources), 1)
-    rest = []
-    for source in ranked:
+    chosen: dict[bytes, tuple[float, Policy]] = {}
+    rest: list[tuple[float, bytes, Policy]] = []
+    for source in sources:
+        scored = sorted(((surrogate.fitness(p), surrogate.actions(p).tobytes(), p)
+                         for p in source), key=lambda item: -item[0])
         taken = 0
-        for p in source:
-            key = surrogate.actions(p).tobytes()
-            if key in chosen:
+        for fitness, key, p in scored:
+            if fitness <= 0 or key in chosen:
                 continue
             if taken < share:
-                chosen[key], taken = p, taken + 1
+                chosen[key], taken = (fitness, p), taken + 1
             else:
-                rest.append(p)
-    for p in sorted(rest, key=surrogate.fitness, reverse=True):
+                rest.append((fitness, key, p))
+    for fitness, key, p in sorted(rest, key=lambda item: -item[0]):
         if len(chosen) >= k:
             break
-        chosen.setdefault(surrogate.actions(p).tobytes(), p)
-    return sorted(chosen.values(), key=surrogate.fitness, reverse=True)
+        chosen.setdefault(key, (fitness, p))
+    return [p for _, p in sorted(chosen.values(), key=lambda item: -item[0])]
