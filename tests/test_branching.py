@@ -76,13 +76,12 @@ def test_branch_values_by_replay_are_brute_forces_returns(hold):
     assert data.returns.shape == (3 * 40, 3)  # no episode ends early: every step branched
     own = np.array([POLICY.act(o) for o in data.obs])
     episode_returns = evaluate(POLICY, task, seeds=[0, 1, 2])[0]
-    if hold == 1:  # the policy's own action is its episode's return
-        assert np.array_equal(data.returns[np.arange(len(own)), own],
-                              episode_returns[data.episode])
+    # the policy's own action is its episode's return, the policy followed, not held
+    assert np.array_equal(data.returns[np.arange(len(own)), own], episode_returns[data.episode])
     for n in range(0, len(data.obs), 7):
         for action in range(3):
             expected = brute_force(POLICY, noisy_walk, int(data.episode[n]), int(data.step[n]),
-                                   action, hold)
+                                   action, 1 if action == own[n] else hold)
             assert data.returns[n, action] == pytest.approx(expected, rel=0, abs=1e-9)
 
 
@@ -103,8 +102,7 @@ def truncated_return(policy, make_env, seed: int, stop: int) -> float:
 def test_follow_is_the_return_of_following_the_policy_to_where_branches_stop(hold, horizon):
     data = branch_values(POLICY, get_task(noisy_walk), [0, 1], hold=hold, horizon=horizon)
     own = np.array([POLICY.act(o) for o in data.obs])
-    if hold == 1:  # a one-step branch on its own action is following the policy
-        assert np.array_equal(data.follow, data.returns[np.arange(len(own)), own])
+    assert np.array_equal(data.follow, data.returns[np.arange(len(own)), own])
     for n in range(0, len(data.obs), 5):
         stop = 40 if horizon is None else int(data.step[n]) + hold + horizon
         expected = truncated_return(POLICY, noisy_walk, int(data.episode[n]), stop)

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from basil_gp import get_task, make_toolbox, parse
 from basil_gp.engine import branch_values
 from basil_gp.language.policy import Policy, Predicate, Rule
-from basil_gp.search.algorithms import basil
+from basil_gp.search.algorithms import ITERATE_FROM, basil
 from basil_gp.search.surrogate import (
     Surrogate,
     _shortlist,
@@ -193,6 +193,25 @@ def test_the_algorithm_iterates_every_k_generations_and_breeds_from_the_result()
                        n_elites=3, verbose=False)
     assert calls == [2, 4]
     assert any(str(e) == str(good) for e in archive)
+
+
+def test_policy_iteration_starts_from_the_best_by_validation_of_the_fittest():
+    tb = make_toolbox("CartPole-v1", seed=3, iterate_every=1, episodes=2)
+    archive, starts, lam = tb.archive(), [], tb.config["lam"]
+
+    def fake_iterate(policy, gen):
+        fittest = archive.top(ITERATE_FROM)
+        scores = tb.validate(fittest) - lam * np.array([p.complexity for p in fittest])
+        assert any(p is policy for p in fittest)
+        starts.append((tb.validate([policy])[0] - lam * policy.complexity, scores.max(),
+                       policy is archive.best_elite))
+        return None
+
+    tb.iterate = fake_iterate
+    basil(tb.population(n=20), tb, ngen=6, cxpb=0.5, mutpb=0.9, archive=archive,
+          verbose=False)
+    assert len(starts) == 6 and all(score == best for score, best, _ in starts)
+    assert not all(leader for *_, leader in starts)  # two search episodes mislead
 
 
 def test_an_iterated_policy_joins_a_behavioural_archive_where_it_behaves():

@@ -55,9 +55,10 @@ def branch_generic(
         max_points: at most this many branch points per episode, spread evenly over it
             (long episodes are sampled); ``None``: every ``stride``-th step.
         hold: a branch takes its action for ``hold`` steps before the policy takes
-            over (1: one step, the advantage of a single decision). With ``hold > 1``
-            the policy's own action is branched too, so every value holds its action
-            alike.
+            over (1: one step, the advantage of a single decision). The policy's own
+            action is not branched: its value is the policy followed (``follow``),
+            which is what the policy does where it pulses an action, and costs no
+            steps.
         horizon: a branch stops ``horizon`` steps after its held action (its value is
             then the return up to there: cheaper, and less noisy where what follows is
             chaotic); ``None``: at the episode's end.
@@ -68,9 +69,9 @@ def branch_generic(
     Returns:
         ``(obs [N, D], returns [N, A], episode [N], step [N], weight [N], exact,
         follow [N])``: ``returns[n, a]`` is the episode's return had it taken ``a`` at
-        point ``n``; ``weight[n]`` how many of the episode's steps point ``n`` stands
-        for; ``follow[n]`` the return had the policy just followed its rules there
-        (counted to where the branches stop).
+        point ``n`` (``follow[n]`` at the policy's own action); ``weight[n]`` how many
+        of the episode's steps point ``n`` stands for; ``follow[n]`` the return had
+        the policy just followed its rules there (counted to where the branches stop).
     """
     spec = get_task(task)
     seeds = [int(s) for s in seeds]
@@ -109,7 +110,7 @@ def branch_job(job: tuple):
     policy, spec, seeds, max_steps, stride, max_points, hold, horizon, n_envs = job
     n_act = spec.n_actions
     records = [record_episode(policy, spec, seed, max_steps) for seed in seeds]
-    obs_rows, episode, step, weight, own_rows, follow = [], [], [], [], [], []  # type: ignore[var-annotated]
+    obs_rows, episode, step, weight, own, follow = [], [], [], [], [], []  # type: ignore[var-annotated]
     item_seeds, prefixes, checks, stops, cells = [], [], [], [], []
     for e, (obs, actions, rewards) in enumerate(records):
         points = branch_points(len(actions), stride, max_points)
@@ -125,13 +126,13 @@ def branch_job(job: tuple):
         sums = [0.0]
         for r in rewards:  # in step order, as every rollout sums
             sums.append(sums[-1] + r)
-        own_rows.extend((sums[-1], int(actions[t])) for t in points)
+        own.extend(int(actions[t]) for t in points)
         end = len(rewards)
         follow.extend(sums[end if horizon is None else min(end, t + hold + horizon)]
                       for t in points)
         for k, t in enumerate(points):
             for a in range(n_act):
-                if hold == 1 and horizon is None and a == actions[t]:
+                if a == actions[t]:  # its value is the policy followed: recorded
                     continue
                 item_seeds.append(seeds[e])
                 prefixes.append(np.concatenate([actions[:t], np.full(hold, a, np.int64)]))
@@ -140,9 +141,7 @@ def branch_job(job: tuple):
                 cells.append((base + k, a))
     n = len(obs_rows)
     q = np.zeros((n, n_act))
-    if hold == 1 and horizon is None:
-        for row, (total, own) in enumerate(own_rows):
-            q[row, own] = total
+    q[np.arange(n), own] = follow
     exact = True
     if prefixes:
         compiled = compile_policies([policy])

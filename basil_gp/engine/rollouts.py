@@ -210,8 +210,9 @@ class BranchValues:
     Attributes:
         obs: ``[N, D]`` the observation at each branch point (as Gymnasium returns it).
         returns: ``[N, A]`` the episode's whole return had the policy taken action ``a``
-            at that point and followed its rules after; the policy's own action scores
-            the episode's actual return.
+            at that point (held ``hold`` steps) and followed its rules after; the
+            policy's own action scores the policy followed, the episode's actual return
+            (``follow`` where the branches stop early).
         episode: ``[N]`` which episode (index into the seeds) each point is from.
         step: ``[N]`` the step of the episode each point is at.
         episodes: how many episodes were run.
@@ -222,10 +223,9 @@ class BranchValues:
             they are one-sample estimates.
         hold: the steps each branch held its action before following the policy.
         follow: ``[N]`` the return had the policy simply followed its rules at each
-            point, counted to where the branches stop (``None``: ``returns`` at the
-            policy's own action, which is the same where ``hold`` is 1). With a longer
-            hold it differs: holding the policy's own action is not what the policy
-            does where it pulses an action.
+            point, counted to where the branches stop: ``returns`` at the policy's own
+            action (``None`` from the compiled kernels: the same). Holding the policy's
+            own action would not be what the policy does where it pulses an action.
     """
 
     obs: np.ndarray

@@ -33,6 +33,11 @@ from ..language.policy import Policy
 from .archive import MapElites
 from .evaluator import distinct_fittest
 
+# A round of policy iteration starts from the best by validation of this many of the
+# archive's fittest: on LunarLander-v3 the fittest by its search episodes (20 a
+# generation, standard deviations over 100) read up to +81 while its validation mean
+# stayed between -50 and +2
+ITERATE_FROM = 4
 LOG_FIELDS = ("gen", "nevals", "archive", "best", "mean", "return", "rules", "predicates", "val")
 
 
@@ -131,7 +136,8 @@ def basil(
             for π in P: Q[d(π)] ← π  if the cell is empty or π is strictly fitter
             elites ← the top K of Q (toolbox.select_elites: behavioural twins once)
             every k generations, or after every s generations without progress:
-                π* ← toolbox.improve / toolbox.iterate (best elite);
+                π* ← toolbox.improve (best elite) / toolbox.iterate (the best by
+                     validation of the 4 fittest elites);
                 Q[d(π*)] ← π*, and π* is bred from
             stop if the best elite's mean on the validation episodes reaches the
                 target, or has not improved for `patience` generations
@@ -172,9 +178,10 @@ def basil(
         improve_every: every this many generations, ``toolbox.improve(best, gen)`` may
             return a better policy, which joins the archive (default:
             ``toolbox.config["improve_every"]`` where the toolbox has one, else off).
-        iterate_every: every this many generations, ``toolbox.iterate(best, gen)`` (a
+        iterate_every: every this many generations, ``toolbox.iterate(start, gen)`` (a
             round of policy iteration on action values, :func:`basil_gp.search.surrogate.iterate`)
-            may return a better policy, which joins the archive (default:
+            may return a better policy, which joins the archive; ``start`` is the best
+            by validation of the ``ITERATE_FROM`` fittest elites (default:
             ``toolbox.config["iterate_every"]`` where the toolbox has one, else off).
         improve_stall: after every this many generations in a row without a better
             validation score, ``toolbox.improve(best, gen, rounds=r)`` (``r``:
@@ -240,7 +247,9 @@ def basil(
         if improve_stall and stale and stale % improve_stall == 0:
             better = toolbox.improve(better or leader, gen, rounds=stall_rounds) or better
         if iterate_every and gen % iterate_every == 0:
-            better = toolbox.iterate(better or leader, gen) or better
+            start = better or _best_validated(toolbox, archive.top(ITERATE_FROM), lam,
+                                              validated)
+            better = toolbox.iterate(start, gen) or better
         if better is not None:
             archive.update([better])
         if halloffame is not None:
@@ -312,6 +321,18 @@ def population_elites(population, k: int) -> list:
     """The ``k`` fittest of an evaluated population, behavioural twins counted once (as
     :func:`~basil_gp.search.toolbox.select_elites` counts them in an archive)."""
     return distinct_fittest(sorted(population, key=lambda p: -p.fitness.values[0]), k)
+
+
+def _best_validated(toolbox: BasilToolbox, candidates: Sequence[Policy], lam: float,
+                    cache: dict) -> Policy:
+    """The candidate with the best validation score (mean − λ · predicates), the first
+    of equals: a round of policy iteration starts from it, not from a policy lucky on
+    its few search episodes."""
+    fresh = list({p.key(): p for p in candidates if p.key() not in cache}.values())
+    if fresh:  # one batched call for those not yet validated
+        cache.update(zip((p.key() for p in fresh), map(float, toolbox.validate(fresh))))
+    scores = [cache[p.key()] - lam * p.complexity for p in candidates]
+    return candidates[max(range(len(candidates)), key=lambda i: (scores[i], -i))]
 
 
 def _validation_mean(toolbox: BasilToolbox, policy: Policy, cache: dict) -> float:
