@@ -214,6 +214,21 @@ def test_policy_iteration_starts_from_the_best_by_validation_of_the_fittest():
     assert not all(leader for *_, leader in starts)  # two search episodes mislead
 
 
+def test_a_run_with_policy_iteration_resumes_to_the_uninterrupted_archive(tmp_path):
+    from basil_gp.app.config import RunConfig
+    from basil_gp.app.run import evolve
+
+    def config(generations):
+        return RunConfig(env="CartPole-v1", seed=2, population=12, generations=generations,
+                         episodes=2, validation_episodes=20, test_episodes=5, target=1e9,
+                         iterate_every=1, checkpoint_every=1, improve=0, test_elites=0)
+
+    evolve(config(2), tmp_path / "cut")
+    resumed = evolve(config(4), tmp_path / "cut", resume=True)
+    full = evolve(config(4), tmp_path / "full")
+    assert resumed.archive == full.archive and str(resumed.best) == str(full.best)
+
+
 def test_an_iterated_policy_joins_a_behavioural_archive_where_it_behaves():
     tb = make_toolbox("CartPole-v1", seed=0, descriptor="behaviour")
     better = tb.iterate(parse("if s[2] > 0.0 then 1 else 0"), 1)
