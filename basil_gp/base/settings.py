@@ -199,8 +199,8 @@ _ALL = (
        "start again from random policies, the archive kept; 0: never", minimum=0,
        per_task=True, metavar="K"),
     _s("iterate_every", "int", 0, "every K generations, a round of policy iteration on "
-       "action values from the best elite; 0: never", minimum=0, per_task=True,
-       metavar="K"),
+       "action values from the best by validation of the fittest elites; 0: never",
+       minimum=0, per_task=True, metavar="K"),
     # -- the held-out test and how a run runs
     _s("test_episodes", "int", 1000, "held-out test episodes (seeds 1,000,000 + i) of the "
        "report", scope="run", minimum=1, metavar="N"),
