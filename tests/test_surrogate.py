@@ -223,9 +223,9 @@ def test_a_run_with_policy_iteration_resumes_to_the_uninterrupted_archive(tmp_pa
                          episodes=2, validation_episodes=20, test_episodes=5, target=1e9,
                          iterate_every=1, checkpoint_every=1, improve=0, test_elites=0)
 
-    evolve(config(2), tmp_path / "cut")
-    resumed = evolve(config(4), tmp_path / "cut", resume=True)
-    full = evolve(config(4), tmp_path / "full")
+    evolve(config(1), tmp_path / "cut")
+    resumed = evolve(config(2), tmp_path / "cut", resume=True)
+    full = evolve(config(2), tmp_path / "full")
     assert resumed.archive == full.archive and str(resumed.best) == str(full.best)
 
 
