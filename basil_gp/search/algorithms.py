@@ -258,7 +258,7 @@ def basil(
         # Early stop on validation episodes, never on the search episodes.
         best = archive.best_elite
         assert best is not None  # the archive holds the population
-        val = _validation_mean(toolbox, best, validated)
+        (val,) = _validation_means(toolbox, [best], validated)
         score = val - lam * best.complexity
         if score > best_score:
             best_score, stale = score, 0
@@ -328,18 +328,19 @@ def _best_validated(toolbox: BasilToolbox, candidates: Sequence[Policy], lam: fl
     """The candidate with the best validation score (mean − λ · predicates), the first
     of equals: a round of policy iteration starts from it, not from a policy lucky on
     its few search episodes."""
-    fresh = list({p.key(): p for p in candidates if p.key() not in cache}.values())
-    if fresh:  # one batched call for those not yet validated
-        cache.update(zip((p.key() for p in fresh), map(float, toolbox.validate(fresh))))
-    scores = [cache[p.key()] - lam * p.complexity for p in candidates]
+    means = _validation_means(toolbox, candidates, cache)
+    scores = [m - lam * p.complexity for m, p in zip(means, candidates)]
     return candidates[max(range(len(candidates)), key=lambda i: (scores[i], -i))]
 
 
-def _validation_mean(toolbox: BasilToolbox, policy: Policy, cache: dict) -> float:
-    key = policy.key()
-    if key not in cache:
-        cache[key] = float(toolbox.validate([policy])[0])
-    return cache[key]
+def _validation_means(toolbox: BasilToolbox, policies: Sequence[Policy],
+                      cache: dict) -> list[float]:
+    """Each policy's validation mean, from ``cache`` (by :meth:`Policy.key`) where it is there,
+    else from one batched call of ``toolbox.validate``."""
+    fresh = list({p.key(): p for p in policies if p.key() not in cache}.values())
+    if fresh:
+        cache.update(zip((p.key() for p in fresh), map(float, toolbox.validate(fresh))))
+    return [cache[p.key()] for p in policies]
 
 
 def progress_so_far(logbook, lam: float) -> tuple[float, int]:
