@@ -39,12 +39,13 @@ class Surrogate:
     branch values of ``π``.
 
     ``gain(π') = mean over episodes of Σ weight · (Q[s, π'(s)] − V(s))`` over the
-    recorded states ``s`` where ``π'`` acts otherwise than ``π``, ``V(s)`` the return
-    of following ``π`` there (``BranchValues.follow``); ``fitness`` subtracts
-    λ · predicates. With actions held ``h`` steps (``BranchValues.hold``), each
-    advantage is divided by ``h``: it measures ``h`` changed decisions. The baseline is
-    ``π`` followed, not ``π``'s own action held: a policy that pulses an engine for a
-    step or two would otherwise look worse than any alternative held as long.
+    recorded states ``s`` where ``π'`` acts otherwise than ``π``, ``V(s)`` the value
+    of ``π``'s own action there, which the engine records as ``π`` followed
+    (``BranchValues.follow``); ``fitness`` subtracts λ · predicates. With actions held
+    ``h`` steps (``BranchValues.hold``), each advantage is divided by ``h``: it measures
+    ``h`` changed decisions. The baseline is ``π`` followed, not ``π``'s own action
+    held: a policy that pulses an engine for a step or two would otherwise look worse
+    than any alternative held as long.
 
     Args:
         data: branch values of ``policy``.
@@ -62,9 +63,6 @@ class Surrogate:
         self._rows = np.arange(len(self.obs))
         self._masks: dict[Predicate, np.ndarray] = {}
         self.own = self.actions(policy)
-        if data.follow is not None:
-            self.q = self.q.copy()
-            self.q[self._rows, self.own] = np.asarray(data.follow, dtype=np.float64)
         self._own_q = self.q[self._rows, self.own]
         self.max_change = max_change
 
