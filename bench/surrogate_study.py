@@ -29,6 +29,9 @@ import machine  # noqa: E402
 
 import basil_gp as bg  # noqa: E402
 from basil_gp.engine import branch_values  # noqa: E402
+from basil_gp.engine.arrays import compile_policies  # noqa: E402
+from basil_gp.engine.branching import record_episode  # noqa: E402
+from basil_gp.engine.generic import rollout_generic  # noqa: E402
 from basil_gp.engine.parallel import ProcessPoolMap  # noqa: E402
 from basil_gp.search.evaluator import improve_seeds  # noqa: E402
 from basil_gp.search.surrogate import Surrogate, insertions, split, surrogate_search  # noqa: E402
@@ -48,13 +51,32 @@ SETTINGS = (
 )
 
 
+def with_own_action_held(data, policy, spec, seeds, horizon):
+    """``data`` with the policy's own action held ``data.hold`` steps at each point, as
+    every other action is, in place of the policy followed (the engine records the
+    latter): replay each point's action prefix from its seed and hold the action."""
+    limit = spec.max_episode_steps
+    actions = [record_episode(policy, spec, int(s), limit)[1] for s in seeds]
+    own = np.array([policy.act(o) for o in data.obs])
+    prefixes, stops, item_seeds = [], [], []
+    for e, t, a in zip(data.episode, data.step, own):
+        prefixes.append(np.concatenate([actions[e][:t], np.full(data.hold, a, np.int64)]))
+        stops.append(-1 if horizon is None else t + data.hold + horizon)
+        item_seeds.append(int(seeds[e]))
+    run, _ = rollout_generic(compile_policies([policy]), spec, item_seeds, limit,
+                             prefixes=prefixes, stop_steps=np.array(stops, dtype=np.int64))
+    returns = np.array(data.returns, dtype=np.float64)
+    returns[np.arange(len(own)), own] = run.returns[0]
+    return dataclasses.replace(data, returns=returns, follow=None)
+
+
 def study(tb, pool, start, radius, horizon, baseline, proposals, seed):
     spec, lam = tb.spec, tb.evaluator.lam
     branch, check = improve_seeds(seed, 0, 16, 60, key=9)
     data = branch_values(start, spec, branch, max_points=24, hold=15, horizon=horizon,
                          map=pool)
     if baseline == "held":
-        data = dataclasses.replace(data, follow=None)
+        data = with_own_action_held(data, start, spec, branch, horizon)
     fit = Surrogate(split(data, 0), start, lam, radius)
     held = Surrogate(split(data, 1), start, lam)
     if proposals == "insert":
