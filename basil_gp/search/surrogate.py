@@ -78,22 +78,26 @@ class Surrogate:
             decided |= fires
         return out
 
-    def gain(self, policy: Policy) -> float:
-        """The estimated gain in mean return of ``policy`` over ``π``."""
-        gain = (self.q[self._rows, self.actions(policy)] - self._own_q) * self.weight
+    def gain(self, policy: Policy, actions: np.ndarray | None = None) -> float:
+        """The estimated gain in mean return of ``policy`` over ``π`` (``actions``:
+        ``self.actions(policy)``, where the caller has it already)."""
+        acts = self.actions(policy) if actions is None else actions
+        gain = (self.q[self._rows, acts] - self._own_q) * self.weight
         return float(gain.sum()) / self.n_episodes
 
-    def fitness(self, policy: Policy) -> float:
+    def fitness(self, policy: Policy, actions: np.ndarray | None = None) -> float:
         """The estimated gain less λ · predicates; ``-inf`` for a policy that acts
         otherwise than ``π`` on more than ``max_change`` of the states (a first-order
         estimate holds only for small changes)."""
-        if self.max_change is not None and self.changed(policy) > self.max_change:
+        acts = self.actions(policy) if actions is None else actions
+        if self.max_change is not None and self.changed(policy, acts) > self.max_change:
             return -np.inf
-        return self.gain(policy) - self.lam * policy.complexity
+        return self.gain(policy, acts) - self.lam * policy.complexity
 
-    def changed(self, policy: Policy) -> float:
+    def changed(self, policy: Policy, actions: np.ndarray | None = None) -> float:
         """The share of the recorded states where ``policy`` acts otherwise than ``π``."""
-        return float((self.actions(policy) != self.own).mean()) if len(self.own) else 0.0
+        acts = self.actions(policy) if actions is None else actions
+        return float((acts != self.own).mean()) if len(self.own) else 0.0
 
     def _mask(self, pred: Predicate) -> np.ndarray:
         mask = self._masks.get(pred)
@@ -135,8 +139,8 @@ def surrogate_search(
     def score(candidates):
         ranked = []
         for p in candidates:
-            key = surrogate.actions(p).tobytes()
-            f = surrogate.fitness(p)
+            acts = surrogate.actions(p)
+            key, f = acts.tobytes(), surrogate.fitness(p, acts)
             best = scored.get(key)
             if best is None or f > best[0]:
                 scored[key] = (f, p)
