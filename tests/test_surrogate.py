@@ -54,10 +54,15 @@ rule = st.builds(
 
 @given(st.lists(rule, min_size=1, max_size=4), st.integers(0, 1))
 @settings(max_examples=60, deadline=None)
-def test_the_surrogates_actions_are_policy_act(data, rules, fallback):
+def test_the_surrogates_actions_are_policy_act_and_passing_them_changes_nothing(
+    data, rules, fallback
+):
     policy = Policy(rules, fallback)
-    s = Surrogate(data, WEAK, lam=0.0)
-    assert s.actions(policy).tolist() == [policy.act(o) for o in data.obs]
+    s = Surrogate(data, WEAK, lam=0.5, max_change=0.3)
+    acts = s.actions(policy)
+    assert acts.tolist() == [policy.act(o) for o in data.obs]
+    given = (s.gain(policy, acts), s.fitness(policy, acts), s.changed(policy, acts))
+    assert given == (s.gain(policy), s.fitness(policy), s.changed(policy))
 
 
 def test_a_trust_radius_refuses_larger_changes(data):
