@@ -88,14 +88,15 @@ class Surrogate:
     def fitness(self, policy: Policy, actions: np.ndarray | None = None) -> float:
         """The estimated gain less λ · predicates; ``-inf`` for a policy that acts
         otherwise than ``π`` on more than ``max_change`` of the states (a first-order
-        estimate holds only for small changes)."""
+        estimate holds only for small changes); ``actions`` as for :meth:`gain`."""
         acts = self.actions(policy) if actions is None else actions
         if self.max_change is not None and self.changed(policy, acts) > self.max_change:
             return -np.inf
         return self.gain(policy, acts) - self.lam * policy.complexity
 
     def changed(self, policy: Policy, actions: np.ndarray | None = None) -> float:
-        """The share of the recorded states where ``policy`` acts otherwise than ``π``."""
+        """The share of the recorded states where ``policy`` acts otherwise than ``π``;
+        ``actions`` as for :meth:`gain`."""
         acts = self.actions(policy) if actions is None else actions
         return float((acts != self.own).mean()) if len(self.own) else 0.0
 
@@ -404,8 +405,11 @@ def _shortlist(surrogate: Surrogate, sources: list[list[Policy]], k: int) -> lis
     chosen: dict[bytes, tuple[float, Policy]] = {}
     rest: list[tuple[float, bytes, Policy]] = []
     for source in sources:
-        scored = sorted(((surrogate.fitness(p), surrogate.actions(p).tobytes(), p)
-                         for p in source), key=lambda item: -item[0])
+        scored = []
+        for p in source:
+            acts = surrogate.actions(p)
+            scored.append((surrogate.fitness(p, acts), acts.tobytes(), p))
+        scored.sort(key=lambda item: -item[0])
         taken = 0
         for fitness, key, p in scored:
             if fitness <= 0 or key in chosen:
