@@ -63,6 +63,7 @@ def test_the_surrogates_actions_are_policy_act_and_passing_them_changes_nothing(
     assert acts.tolist() == [policy.act(o) for o in data.obs]
     given = (s.gain(policy, acts), s.fitness(policy, acts), s.changed(policy, acts))
     assert given == (s.gain(policy), s.fitness(policy), s.changed(policy))
+    assert s.scored(policy) == (s.fitness(policy), acts.tobytes())
 
 
 def test_a_trust_radius_refuses_larger_changes(data):

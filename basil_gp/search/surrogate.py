@@ -100,6 +100,13 @@ class Surrogate:
         acts = self.actions(policy) if actions is None else actions
         return float((acts != self.own).mean()) if len(self.own) else 0.0
 
+    def scored(self, policy: Policy) -> tuple[float, bytes]:
+        """``(fitness, key)``: :meth:`fitness`, and the actions on the recorded states
+        as bytes (equal for policies that act alike on every one); the actions are
+        computed once for both."""
+        acts = self.actions(policy)
+        return self.fitness(policy, acts), acts.tobytes()
+
     def _mask(self, pred: Predicate) -> np.ndarray:
         mask = self._masks.get(pred)
         if mask is None:
@@ -140,8 +147,7 @@ def surrogate_search(
     def score(candidates):
         ranked = []
         for p in candidates:
-            acts = surrogate.actions(p)
-            key, f = acts.tobytes(), surrogate.fitness(p, acts)
+            f, key = surrogate.scored(p)
             best = scored.get(key)
             if best is None or f > best[0]:
                 scored[key] = (f, p)
@@ -405,11 +411,7 @@ def _shortlist(surrogate: Surrogate, sources: list[list[Policy]], k: int) -> lis
     chosen: dict[bytes, tuple[float, Policy]] = {}
     rest: list[tuple[float, bytes, Policy]] = []
     for source in sources:
-        scored = []
-        for p in source:
-            acts = surrogate.actions(p)
-            scored.append((surrogate.fitness(p, acts), acts.tobytes(), p))
-        scored.sort(key=lambda item: -item[0])
+        scored = sorted(((*surrogate.scored(p), p) for p in source), key=lambda item: -item[0])
         taken = 0
         for fitness, key, p in scored:
             if fitness <= 0 or key in chosen:
