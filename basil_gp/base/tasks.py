@@ -164,7 +164,14 @@ PROFILES: dict[str, TaskProfile] = {
             # run to 500; cut at 200, a generation costs about a quarter less (README,
             # Results)
             horizon=200,
-            patience=50,
+            # restart: the search ends in one basin of a seed's drawing, and the final
+            # edits lift some basins more than others; restarting after 25 stalled
+            # generations (a patience of 75: two restarts) gave seeds 0-19 a median of
+            # -78.58 and a worst seed of -81.80, against -78.72 and -88.05 without (14
+            # seeds better, 4 worse), in about the same time. A restart after 50 (a
+            # patience of 100) changed nothing on seeds 0-3 (bench/results/NOTES.md)
+            restart=25,
+            patience=75,
             improve=8,  # rounds of advantage-guided edits of the final policy: they pay here
         ),
         behaviour_dims=(4, 5),
