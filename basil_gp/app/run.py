@@ -179,13 +179,15 @@ def evolve(
                      stopped=_stopped(logbook, toolbox, config, patience))
         write_checkpoint(out, final)
 
-    chosen = algorithms.select_final(archive, toolbox)
-    edits_started, edits_cpu = time.perf_counter(), time.process_time()
+    assert config.finalists is not None  # set by with_defaults
+    final_started, final_cpu = time.perf_counter(), time.process_time()
+    chosen = algorithms.select_final(archive, toolbox, k=config.finalists)
     chosen, edits = _improve(chosen, toolbox, config, spec)
     best = simplify(chosen, spec)  # the same action on every state, fewer predicates
     best, best.validation = prune(best, toolbox, chosen.validation)
-    search_time += time.perf_counter() - edits_started  # the edits are search, too
-    search_cpu += time.process_time() - edits_cpu
+    # the final choice and its edits are search, too
+    search_time += time.perf_counter() - final_started
+    search_cpu += time.process_time() - final_cpu
     best.mean_return = chosen.mean_return  # of the search episodes, before any pruning
     seeds = test_seeds(config.test_episodes)
     test_returns = toolbox.evaluator.returns([best], seeds, map=toolbox.map)[0][0]
