@@ -41,7 +41,8 @@ TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 def run_seed(task: str, seed: int, **settings) -> dict:
     """``basil evolve TASK --seed SEED`` (plus any RunConfig ``settings``), as plain data:
     the best policy's held-out test mean and std, rules, predicates, text, generations,
-    search wall time and search CPU time (the generations and the final edits)."""
+    search wall time and search CPU time (the generations, the final choice and its
+    edits)."""
     with tempfile.TemporaryDirectory() as tmp:
         config = RunConfig(env=task, seed=seed, **settings)
         result = evolve(config, Path(tmp) / "run")

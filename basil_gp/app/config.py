@@ -63,7 +63,6 @@ class RunConfig:
     target: float | None = _schema("target")
     patience: int | None = _schema("patience")
     validation_episodes: int | None = _schema("validation_episodes")
-    finalists: int | None = _schema("finalists")
     confirm: int | None = _schema("confirm")
     confirm_episodes: int | None = _schema("confirm_episodes")
     horizon: int | None = _schema("horizon")

@@ -179,9 +179,8 @@ def evolve(
                      stopped=_stopped(logbook, toolbox, config, patience))
         write_checkpoint(out, final)
 
-    assert config.finalists is not None  # set by with_defaults
     final_started, final_cpu = time.perf_counter(), time.process_time()
-    chosen = algorithms.select_final(archive, toolbox, k=config.finalists)
+    chosen = algorithms.select_final(archive, toolbox)
     chosen, edits = _improve(chosen, toolbox, config, spec)
     best = simplify(chosen, spec)  # the same action on every state, fewer predicates
     best, best.validation = prune(best, toolbox, chosen.validation)

@@ -180,8 +180,6 @@ _ALL = (
     _s("validation_episodes", "int", 1000, "validation episodes (seeds 500,000 + i) that "
        "measure progress and choose the final policy", minimum=1, per_task=True,
        metavar="N"),
-    _s("finalists", "int", 10, "the N fittest elites validated to choose the final "
-       "policy", scope="run", minimum=1, per_task=True, metavar="N"),
     _s("confirm", "int", 0, "the K fittest policies of each generation get confirm_episodes "
        "more episodes before they meet the archive; 0: none", minimum=0, per_task=True,
        metavar="K"),

@@ -172,7 +172,6 @@ PROFILES: dict[str, TaskProfile] = {
             # patience of 100) changed nothing on seeds 0-3 (bench/results/NOTES.md)
             restart=25,
             patience=75,
-            finalists=40,
             improve=8,  # rounds of advantage-guided edits of the final policy: they pay here
         ),
         behaviour_dims=(4, 5),
