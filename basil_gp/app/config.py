@@ -67,6 +67,7 @@ class RunConfig:
     confirm_episodes: int | None = _schema("confirm_episodes")
     horizon: int | None = _schema("horizon")
     improve: int | None = _schema("improve")
+    improve_starts: int | None = _schema("improve_starts")
     improve_every: int | None = _schema("improve_every")
     improve_stall: int | None = _schema("improve_stall")
     restart: int | None = _schema("restart")

@@ -180,8 +180,10 @@ def evolve(
         write_checkpoint(out, final)
 
     final_started, final_cpu = time.perf_counter(), time.process_time()
-    chosen = algorithms.select_final(archive, toolbox)
-    chosen, edits = _improve(chosen, toolbox, config, spec)
+    starts = config.improve_starts  # the task's, set by with_defaults
+    assert starts is not None
+    finalists = algorithms.select_finalists(archive, toolbox, starts, k=10 * starts)
+    chosen, edits = _improve_best(finalists, toolbox, config, spec)
     best = simplify(chosen, spec)  # the same action on every state, fewer predicates
     best, best.validation = prune(best, toolbox, chosen.validation)
     # the final choice and its edits are search, too
@@ -209,6 +211,17 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
     _, stale = algorithms.progress_so_far(logbook, toolbox.evaluator.lam)
     reached = target is not None and logbook[-1]["val"] >= target
     return bool(reached or (patience is not None and stale >= patience))
+
+
+def _improve_best(finalists: list[Policy], toolbox, config: RunConfig,
+                  spec) -> tuple[Policy, list[dict]]:
+    """Each finalist after the edits (:func:`_improve`): the best by validation fitness
+    (the first of equals), with its edits' log. The edits go further from some starts
+    than from others, and a start is one of the best by validation, not the best."""
+    lam = toolbox.evaluator.lam
+    results = [_improve(f, toolbox, config, spec) for f in finalists]
+    scores = [p.validation - lam * p.complexity for p, _ in results]
+    return results[max(range(len(results)), key=lambda i: (scores[i], -i))]
 
 
 def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:

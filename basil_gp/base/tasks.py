@@ -173,6 +173,10 @@ PROFILES: dict[str, TaskProfile] = {
             restart=25,
             patience=75,
             improve=8,  # rounds of advantage-guided edits of the final policy: they pay here
+            # the final edits from each of the 3 best distinct elites by validation (of
+            # the 30 fittest), the best result kept: they lift some starts more than
+            # others (bench/results/NOTES.md)
+            improve_starts=3,
         ),
         behaviour_dims=(4, 5),
         lowest_step_reward=-1.0,

@@ -372,11 +372,44 @@ def select_final(
         >>> select_final(archive, tb).validation > 100
         True
     """
+    return select_finalists(archive, toolbox, 1, k, episodes)[0]
+
+
+def select_finalists(
+    archive: MapElites, toolbox: BasilToolbox, n: int, k: int = 10,
+    episodes: int | None = None,
+) -> list[Policy]:
+    """The ``n`` best of the ``k`` fittest elites on validation episodes (validation
+    mean − λ · predicates), best first, each different from the others once simplified
+    (fewer where the elites hold fewer); :func:`select_final` is the first. Each is a
+    clone with a ``validation`` attribute.
+
+    Example:
+        >>> from basil_gp import make_toolbox, parse, unparse
+        >>> tb = make_toolbox("CartPole-v1", seed=0)
+        >>> archive = tb.archive()
+        >>> pop = [parse("if s[3] > 0 then 1 else 0"), parse("if s[2] > 0 then 1 else 0")]
+        >>> tb.evaluate_population(pop, 1)
+        2
+        >>> _ = archive.update(pop)
+        >>> [unparse(p).split()[1] for p in select_finalists(archive, tb, 2)]
+        ['s[3]', 's[2]']
+    """
+    from ..language.verify import simplify
+
     candidates = archive.top(k)
     means = toolbox.validate(candidates, episodes=episodes)
     lam = float(toolbox.config["lam"])
     scores = [m - lam * c.complexity for m, c in zip(means, candidates)]
-    best_index = max(range(len(candidates)), key=lambda i: (scores[i], -i))
-    chosen = toolbox.clone(candidates[best_index])
-    chosen.validation = float(means[best_index])
-    return chosen
+    finalists, seen = [], set()
+    for i in sorted(range(len(candidates)), key=lambda i: (-scores[i], i)):
+        key = simplify(candidates[i], getattr(toolbox, "spec", None)).key()
+        if key in seen:
+            continue
+        seen.add(key)
+        chosen = toolbox.clone(candidates[i])
+        chosen.validation = float(means[i])
+        finalists.append(chosen)
+        if len(finalists) == n:
+            break
+    return finalists
