@@ -222,6 +222,35 @@ def test_short_cartpole_evolution_reaches_500_on_held_out_episodes():
     assert best.complexity <= 3
 
 
+def test_the_finalists_are_the_best_by_validation_distinct_once_simplified():
+    tb = bg.make_toolbox("CartPole-v1", seed=0, validation_episodes=20, max_rules=4)
+    texts = ["if s[3] > 0 then 1 else 0",  # one rule, two, three, four: a cell each
+             "if s[3] > 0 then 1 elif s[3] > 0.5 then 1 else 0",  # the first, simplified
+             "if s[2] > 0 then 1 elif s[3] > 0 then 1 elif s[0] > 9 then 0 else 0",
+             "if s[2] > 0.05 then 1 elif s[2] < -0.05 then 0 elif s[3] > 0 then 1 "
+             "elif s[0] > 1 then 1 else 0"]
+    population = [bg.parse(t) for t in texts]
+    tb.evaluate_population(population, 1)
+    archive = tb.archive()
+    archive.update(population)
+    assert len(archive) == 4
+    finalists = bg.algorithms.select_finalists(archive, tb, 3)
+    assert len(finalists) == 3 and population[1] not in finalists  # the twin scores lower
+    keys = [bg.simplify(p, "CartPole-v1").key() for p in finalists]
+    assert len(set(keys)) == 3
+    lam = tb.config["lam"]
+    scores = [p.validation - lam * p.complexity for p in finalists]
+    assert scores == sorted(scores, reverse=True)
+    validated = tb.validate(finalists)
+    assert [p.validation for p in finalists] == [float(v) for v in validated]
+    first = bg.algorithms.select_final(archive, tb)
+    assert (first, first.validation) == (finalists[0], finalists[0].validation)
+    # no elite left out is better than the last finalist, unless a finalist's twin
+    rest = [p for p in archive.top(10) if bg.simplify(p, "CartPole-v1").key() not in keys]
+    for p, v in zip(rest, tb.validate(rest)):
+        assert v - lam * p.complexity <= scores[-1]
+
+
 def test_prune_drops_only_what_validation_does_not_need():
     from basil_gp.search.pruning import prune
 

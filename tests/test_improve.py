@@ -220,6 +220,30 @@ def test_evolve_applies_the_edits_and_reports_them(tmp_path):
     assert "| advantage-guided edits | none |" in (tmp_path / "off" / "report.md").read_text()
 
 
+def test_the_final_edits_keep_the_best_of_their_starts(monkeypatch):
+    from basil_gp.app import run
+
+    tb = make_toolbox("Acrobot-v1", seed=0)
+    starts = [parse(t) for t in ("if s[4] > 0 then 0 else 2", "if s[5] > 0 then 2 else 0",
+                                 "if s[4] > 0 and s[5] < 0 then 0 else 2")]
+    for start, validation in zip(starts, (-80.0, -81.0, -82.0)):
+        start.validation = validation
+    after = {0: -80.0, 1: -77.0, 2: -76.9}  # the third gains most, but is one predicate longer
+
+    def edited(chosen, toolbox, config, spec):
+        i = starts.index(chosen)
+        better = toolbox.clone(chosen)
+        better.validation = after[i]
+        return better, [{"start": i}]
+
+    monkeypatch.setattr(run, "_improve", edited)
+    config = RunConfig(env="Acrobot-v1").with_defaults()
+    best, log = run._improve_best(starts, tb, config, tb.spec)
+    assert log == [{"start": 1}] and best.validation == -77.0  # -76.9 - 0.25 < -77.0
+    assert config.improve_starts == 3
+    assert RunConfig(env="CartPole-v1").with_defaults().improve_starts == 1
+
+
 def test_edits_proposed_from_gymnasiums_branches_are_the_kernels_edits():
     """Forced through Gymnasium, the branch values are the kernel's, bit for bit, so the
     edits proposed from them are the same."""
