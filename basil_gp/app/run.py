@@ -90,7 +90,7 @@ def evolve(
     if resume:
         stored, state = load_run(out)
         config = config if config.env else stored
-        check_same_run(config, stored, out)
+        check_same_run(config.with_defaults(), stored, out)  # stored with its task's
     else:
         check_out_dir(out)
     config.check()

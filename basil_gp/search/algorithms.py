@@ -385,15 +385,16 @@ def select_finalists(
     clone with a ``validation`` attribute.
 
     Example:
-        >>> from basil_gp import make_toolbox, parse, unparse
+        >>> from basil_gp import make_toolbox, parse
         >>> tb = make_toolbox("CartPole-v1", seed=0)
         >>> archive = tb.archive()
-        >>> pop = [parse("if s[3] > 0 then 1 else 0"), parse("if s[2] > 0 then 1 else 0")]
+        >>> pop = [parse("if s[3] > 0 then 1 else 0"),
+        ...        parse("if s[2] > 0 then 1 elif s[3] > 0 then 1 else 0")]
         >>> tb.evaluate_population(pop, 1)
         2
         >>> _ = archive.update(pop)
-        >>> [unparse(p).split()[1] for p in select_finalists(archive, tb, 2)]
-        ['s[3]', 's[2]']
+        >>> [len(p) for p in select_finalists(archive, tb, 2)]
+        [1, 2]
     """
     from ..language.verify import simplify
 
