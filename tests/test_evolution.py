@@ -251,6 +251,44 @@ def test_the_finalists_are_the_best_by_validation_distinct_once_simplified():
         assert v - lam * p.complexity <= scores[-1]
 
 
+def test_the_finalists_bounded_by_the_best_return_are_those_of_validating_every_elite():
+    import dataclasses
+
+    tb = bg.make_toolbox("CartPole-v1", seed=0, validation_episodes=20, max_rules=4)
+    texts = ["if s[0] > 9 then 1 else 0",  # one predicate: bounded by 499, scores little
+             "if s[2] < -0.02 then 0 elif s[1] > 0.4 then 0 else 1",  # 500: scores 498
+             "if s[3] > 0 then 1 elif s[3] > 0.5 then 1 else 0",
+             "if s[2] > 0 then 1 elif s[3] > 0 then 1 elif s[0] > 9 then 0 else 0",
+             "if s[2] > 0.05 then 1 elif s[2] < -0.05 then 0 elif s[3] > 0 then 1 "
+             "elif s[0] > 1 then 1 else 0"]
+    population = [bg.parse(t) for t in texts]
+    tb.evaluate_population(population, 1)
+    archive = tb.archive()
+    archive.update(population)
+    validated = []
+    validate = tb.validate
+
+    def counting(policies, **kwargs):
+        validated.extend(policies)
+        return validate(policies, **kwargs)
+
+    tb.validate = counting
+    for n in (1, 2, 3):
+        validated.clear()
+        bounded = bg.algorithms.select_finalists(archive, tb, n)
+        fewer = len(validated)
+        tb.spec = dataclasses.replace(tb.spec, max_return=None)  # no bound: every elite
+        validated.clear()
+        every = bg.algorithms.select_finalists(archive, tb, n)
+        assert len(validated) == len(archive)
+        tb.spec = dataclasses.replace(tb.spec, max_return=500.0)
+        assert bounded == every and len(bounded) == n
+        assert [p.validation for p in bounded] == [p.validation for p in every]
+        if n == 1:  # the 500 stops it: no elite with more predicates can beat it
+            assert fewer < len(archive)
+    assert bounded[0].validation == 500.0
+
+
 def test_prune_drops_only_what_validation_does_not_need():
     from basil_gp.search.pruning import prune
 

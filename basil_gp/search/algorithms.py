@@ -384,6 +384,11 @@ def select_finalists(
     (fewer where the elites hold fewer); :func:`select_final` is the first. Each is a
     clone with a ``validation`` attribute.
 
+    Where the task has a best possible return (CartPole-v1: 500), each elite's score is
+    bounded by it, and the elites are validated one by one, highest bound first, until
+    no elite left could enter the ``n``; the choice is the one validating all of them
+    gives. Otherwise all ``k`` are validated in one batch.
+
     Example:
         >>> from basil_gp import make_toolbox, parse
         >>> tb = make_toolbox("CartPole-v1", seed=0)
@@ -398,19 +403,36 @@ def select_finalists(
     """
     from ..language.verify import simplify
 
+    spec = getattr(toolbox, "spec", None)
     candidates = archive.top(k)
-    means = toolbox.validate(candidates, episodes=episodes)
+    keys = [simplify(c, spec).key() for c in candidates]
     lam = float(toolbox.config["lam"])
-    scores = [m - lam * c.complexity for m, c in zip(means, candidates)]
-    finalists, seen = [], set()
-    for i in sorted(range(len(candidates)), key=lambda i: (-scores[i], i)):
-        key = simplify(candidates[i], getattr(toolbox, "spec", None)).key()
-        if key in seen:
-            continue
-        seen.add(key)
-        chosen = toolbox.clone(candidates[i])
-        chosen.validation = float(means[i])
-        finalists.append(chosen)
-        if len(finalists) == n:
-            break
+    best_return = getattr(spec, "max_return", None)
+    means: dict[int, float] = {}
+
+    def chosen() -> list[int]:  # the finalists among the validated, best first
+        scores = {i: m - lam * candidates[i].complexity for i, m in means.items()}
+        picked, seen = [], set()
+        for i in sorted(scores, key=lambda i: (-scores[i], i)):
+            if keys[i] not in seen:
+                seen.add(keys[i])
+                picked.append(i)
+        return picked[:n]
+
+    if best_return is None:
+        means.update(enumerate(map(float, toolbox.validate(candidates, episodes=episodes))))
+    else:
+        bounds = [best_return - lam * c.complexity for c in candidates]
+        for i in sorted(range(len(candidates)), key=lambda i: (-bounds[i], i)):
+            picked = chosen()
+            if len(picked) == n:
+                last = picked[-1]
+                if (-bounds[i], i) > (-(means[last] - lam * candidates[last].complexity), last):
+                    break  # no elite left can score above the last finalist
+            means[i] = float(toolbox.validate([candidates[i]], episodes=episodes)[0])
+    finalists = []
+    for i in chosen():
+        finalist = toolbox.clone(candidates[i])
+        finalist.validation = means[i]
+        finalists.append(finalist)
     return finalists
