@@ -115,6 +115,12 @@ class PolicyFitness(base.Fitness):
 
     weights = (1.0,)
 
+    def __deepcopy__(self, memo) -> PolicyFitness:
+        # DEAP's copies through __init__ and its checks; its values are the only state
+        new = PolicyFitness.__new__(PolicyFitness)
+        new.wvalues = self.wvalues
+        return new
+
 
 class Policy(list):
     """An ordered list of :class:`Rule` plus a ``fallback`` action; first match wins.
@@ -160,11 +166,15 @@ class Policy(list):
         new = type(self).__new__(type(self))
         memo[id(self)] = new
         list.__init__(new, self)
+        copied = new.__dict__
         for name, value in self.__dict__.items():
+            if type(value) is PolicyFitness:
+                copied[name] = value.__deepcopy__(memo)
+                continue
             shared = isinstance(value, _ATOMIC) or (
                 type(value) is tuple and all(isinstance(v, _ATOMIC) for v in value)
             )
-            new.__dict__[name] = value if shared else copy.deepcopy(value, memo)
+            copied[name] = value if shared else copy.deepcopy(value, memo)
         return new
 
     def act(self, state) -> int:
