@@ -388,6 +388,18 @@ def test_get_tasks_time_limit_holds_in_every_env_it_makes():
     assert len(bg.trace(policy, spec, seed=1).steps) == 20
 
 
+def test_the_documented_best_return_holds_only_for_the_env_as_registered():
+    assert bg.get_task("CartPole-v1").max_return == 500.0
+    assert bg.get_task("CartPole-v1", max_episode_steps=500).max_return == 500.0
+    for spec in (bg.get_task("CartPole-v1", max_episode_steps=1000),
+                 bg.get_task("CartPole-v1", env_kwargs={"max_episode_steps": 1000}),
+                 bg.get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True})):
+        assert spec.max_return is None  # the search has no return to stop at
+    policy = bg.parse("if s[2] > -0.02 and s[3] > -0.3 then 1 else 0")
+    longer = bg.get_task("CartPole-v1", max_episode_steps=1000)
+    assert bg.evaluate(policy, longer, seeds=[1]).max() > 500  # 500 is no bound there
+
+
 def test_the_gymnasium_backend_is_the_native_kernel():
     policy = bg.parse("if s[2] > -0.02 and s[3] > -0.3 then 1 elif s[3] > 0.6 then 1 else 0")
     native = bg.evaluate(policy, "CartPole-v1", episodes=20, seed=100)

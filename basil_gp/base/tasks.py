@@ -233,7 +233,8 @@ class TaskSpec:
         obs_names, action_names: documented names, or ``None`` for ``s[i]`` / integers only.
         reward_threshold: the "solved" mark from the Gymnasium spec, or ``None``.
         max_episode_steps: the time limit, or ``None``.
-        max_return: the best possible return where one is known (CartPole-v1: 500).
+        max_return: the best possible return where one is known (CartPole-v1: 500;
+            ``None`` with keyword arguments, which may change it).
         ranges: per variable ``(low, high, step)`` of its useful range, or ``None``.
         env_kwargs: keyword arguments for ``gymnasium.make``, as sorted ``(key, value)``
             pairs.
@@ -421,6 +422,8 @@ def get_task(
         changes["action_names"] = _check_names(action_names, spec.n_actions, "action", spec.id)
     if max_episode_steps is not None and spec.factory is None:
         changes["max_episode_steps"] = _check_limit(max_episode_steps)
+        if changes["max_episode_steps"] != spec.max_episode_steps:
+            changes["max_return"] = None  # documented for the task's own time limit
     if finite_observations is not None:
         changes["finite_observations"] = bool(finite_observations)
     return replace(spec, **changes) if changes else spec
@@ -606,7 +609,9 @@ def _spec_of_env(env, task_id, reward_threshold, limit, env_kwargs) -> TaskSpec:
         action_names=profile.action_names if profile else None,
         reward_threshold=reward_threshold,
         max_episode_steps=None if limit is None else int(limit),
-        max_return=profile.max_return if profile else None,
+        # documented of the env as registered: keyword arguments may change it
+        # (CartPole-v1's max_episode_steps, its sutton_barto_reward)
+        max_return=profile.max_return if profile and not env_kwargs else None,
         ranges=profile.ranges if profile else None,
         env_kwargs=env_kwargs,
         fps=float(fps) if isinstance(fps, (int, float)) and fps > 0 else None,
