@@ -222,17 +222,24 @@ def test_short_cartpole_evolution_reaches_500_on_held_out_episodes():
     assert best.complexity <= 3
 
 
-def test_the_finalists_are_the_best_by_validation_distinct_once_simplified():
+def _cartpole_archive(texts):
+    """A CartPole-v1 toolbox (20 validation episodes, up to 4 rules), the policies of
+    ``texts`` evaluated on one generation's episodes, and an archive of them."""
     tb = bg.make_toolbox("CartPole-v1", seed=0, validation_episodes=20, max_rules=4)
+    population = [bg.parse(t) for t in texts]
+    tb.evaluate_population(population, 1)
+    archive = tb.archive()
+    archive.update(population)
+    return tb, population, archive
+
+
+def test_the_finalists_are_the_best_by_validation_distinct_once_simplified():
     texts = ["if s[3] > 0 then 1 else 0",  # one rule, two, three, four: a cell each
              "if s[3] > 0 then 1 elif s[3] > 0.5 then 1 else 0",  # the first, simplified
              "if s[2] > 0 then 1 elif s[3] > 0 then 1 elif s[0] > 9 then 0 else 0",
              "if s[2] > 0.05 then 1 elif s[2] < -0.05 then 0 elif s[3] > 0 then 1 "
              "elif s[0] > 1 then 1 else 0"]
-    population = [bg.parse(t) for t in texts]
-    tb.evaluate_population(population, 1)
-    archive = tb.archive()
-    archive.update(population)
+    tb, population, archive = _cartpole_archive(texts)
     assert len(archive) == 4
     finalists = bg.algorithms.select_finalists(archive, tb, 3)
     assert len(finalists) == 3 and population[1] not in finalists  # the twin scores lower
@@ -254,17 +261,13 @@ def test_the_finalists_are_the_best_by_validation_distinct_once_simplified():
 def test_the_finalists_bounded_by_the_best_return_are_those_of_validating_every_elite():
     import dataclasses
 
-    tb = bg.make_toolbox("CartPole-v1", seed=0, validation_episodes=20, max_rules=4)
     texts = ["if s[0] > 9 then 1 else 0",  # one predicate: bounded by 499, scores little
              "if s[2] < -0.02 then 0 elif s[1] > 0.4 then 0 else 1",  # 500: scores 498
              "if s[3] > 0 then 1 elif s[3] > 0.5 then 1 else 0",
              "if s[2] > 0 then 1 elif s[3] > 0 then 1 elif s[0] > 9 then 0 else 0",
              "if s[2] > 0.05 then 1 elif s[2] < -0.05 then 0 elif s[3] > 0 then 1 "
              "elif s[0] > 1 then 1 else 0"]
-    population = [bg.parse(t) for t in texts]
-    tb.evaluate_population(population, 1)
-    archive = tb.archive()
-    archive.update(population)
+    tb, _, archive = _cartpole_archive(texts)
     validated = []
     validate = tb.validate
 
