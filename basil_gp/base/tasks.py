@@ -234,7 +234,7 @@ class TaskSpec:
         reward_threshold: the "solved" mark from the Gymnasium spec, or ``None``.
         max_episode_steps: the time limit, or ``None``.
         max_return: the best possible return where one is known (CartPole-v1: 500;
-            ``None`` with keyword arguments, which may change it).
+            ``None`` with keyword arguments or another time limit, which may change it).
         ranges: per variable ``(low, high, step)`` of its useful range, or ``None``.
         env_kwargs: keyword arguments for ``gymnasium.make``, as sorted ``(key, value)``
             pairs.
