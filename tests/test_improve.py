@@ -244,6 +244,29 @@ def test_the_final_edits_keep_the_best_of_their_starts(monkeypatch):
     assert RunConfig(env="CartPole-v1").with_defaults().improve_starts == 1
 
 
+def test_the_final_edits_accept_at_a_lower_bar_and_keep_only_what_validation_confirms(
+        monkeypatch):
+    from basil_gp.app import run
+    from basil_gp.search import edits
+
+    tb = make_toolbox("Acrobot-v1", seed=0, validation_episodes=50)
+    chosen = parse("if s[4] > 0 then 0 else 2")
+    chosen.validation = float(tb.validate([chosen])[0])
+    worse = parse("if s[4] > 0 then 2 else 0")  # the opposite torque: far worse
+    asked = {}
+
+    def fake_improve(policy, toolbox, rounds, **settings):
+        asked.update(settings)
+        return worse, [{"move": "replace", "accepted": True}]
+
+    monkeypatch.setattr(run, "improve", fake_improve)
+    config = RunConfig(env="Acrobot-v1", improve=2).with_defaults()
+    best, log = run._improve(chosen, tb, config, tb.spec)
+    assert asked == {"significance": run.FINAL_SIGNIFICANCE} and run.FINAL_SIGNIFICANCE < (
+        edits.SIGNIFICANCE)
+    assert best is chosen and log == [{"move": "replace", "accepted": True, "undone": True}]
+
+
 def test_edits_proposed_from_gymnasiums_branches_are_the_kernels_edits():
     """Forced through Gymnasium, the branch values are the kernel's, bit for bit, so the
     edits proposed from them are the same."""

@@ -35,6 +35,13 @@ from .run_dir import (
     write_checkpoint,
 )
 
+# The final edits accept a round's best proposal at 1.0 standard errors of its paired
+# gain, not the 1.5 of bg.improve's own default: their result must also match the chosen
+# policy's fitness on the validation episodes to be kept. On Acrobot-v1 seeds 0-19 the
+# lower bar raised 7 seeds and the worst from -80.75 to -79.42, and lowered 4 (by 0.25
+# to 0.89; bench/results/NOTES.md).
+FINAL_SIGNIFICANCE = 1.0
+
 
 def default_out_dir(env: str) -> Path:
     """``runs/<env>-<timestamp>`` (a module-qualified id without its module).
@@ -231,7 +238,8 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
     rounds = config.improve  # the task's, set by with_defaults
     if not rounds:
         return chosen, []
-    improved, log = improve(simplify(chosen, spec), toolbox, rounds)  # dead rules freed first
+    improved, log = improve(simplify(chosen, spec), toolbox, rounds,  # dead rules freed first
+                            significance=FINAL_SIGNIFICANCE)
     if not any(r["accepted"] for r in log):
         return chosen, log
     improved.validation = float(toolbox.validate([improved])[0])
