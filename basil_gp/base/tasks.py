@@ -175,6 +175,7 @@ PROFILES: dict[str, TaskProfile] = {
             # rounds of advantage-guided edits of the final policy (they stop after 4 in a
             # row accept nothing): up to 16 rather than 8 moved 3 of seeds 0-19 up (seed 8
             # from -79.81 to -77.03), 1 down (seed 2, -78.40 to -78.95), none of the rest
+            # (rounds then accepting at 1.5 standard errors, see app.run.FINAL_SIGNIFICANCE)
             improve=16,
             # the final edits from each of the 3 best distinct elites by validation (of
             # the 30 fittest), the best result kept: they lift some starts more than
