@@ -395,6 +395,7 @@ def test_the_documented_best_return_holds_only_for_the_env_as_registered():
                  bg.get_task("CartPole-v1", env_kwargs={"max_episode_steps": 1000}),
                  bg.get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True})):
         assert spec.max_return is None  # the search has no return to stop at
+        assert bg.search.toolbox.task_profile(spec).max_return is None
     policy = bg.parse("if s[2] > -0.02 and s[3] > -0.3 then 1 else 0")
     longer = bg.get_task("CartPole-v1", max_episode_steps=1000)
     assert bg.evaluate(policy, longer, seeds=[1]).max() > 500  # 500 is no bound there

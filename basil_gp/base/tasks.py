@@ -496,7 +496,6 @@ def task_profile(task: str | TaskSpec | Callable[[], Any], *, native: bool) -> T
     documented = spec.profile
     profile = documented or TaskProfile(
         id=spec.id,
-        max_return=spec.max_return,
         reward_threshold=spec.reward_threshold,
         behaviour_dims=tuple(range(min(2, spec.obs_dim))),
         finite_observations=spec.finite_observations,
@@ -505,6 +504,7 @@ def task_profile(task: str | TaskSpec | Callable[[], Any], *, native: bool) -> T
         profile,
         obs_names=spec.obs_names,
         action_names=spec.action_names,
+        max_return=spec.max_return,  # the documented one, unless the env was changed
         kernel=profile.kernel if native else None,
         defaults={**derived_defaults(spec, native=native), **profile.defaults},
     )

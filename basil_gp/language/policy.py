@@ -166,15 +166,11 @@ class Policy(list):
         new = type(self).__new__(type(self))
         memo[id(self)] = new
         list.__init__(new, self)
-        copied = new.__dict__
         for name, value in self.__dict__.items():
-            if type(value) is PolicyFitness:
-                copied[name] = value.__deepcopy__(memo)
-                continue
             shared = isinstance(value, _ATOMIC) or (
                 type(value) is tuple and all(isinstance(v, _ATOMIC) for v in value)
             )
-            copied[name] = value if shared else copy.deepcopy(value, memo)
+            new.__dict__[name] = value if shared else copy.deepcopy(value, memo)
         return new
 
     def act(self, state) -> int:

@@ -410,10 +410,12 @@ def select_finalists(
     best_return = getattr(spec, "max_return", None)
     means: dict[int, float] = {}
 
+    def score(i: int) -> float:
+        return means[i] - lam * candidates[i].complexity
+
     def chosen() -> list[int]:  # the finalists among the validated, best first
-        scores = {i: m - lam * candidates[i].complexity for i, m in means.items()}
         picked, seen = [], set()
-        for i in sorted(scores, key=lambda i: (-scores[i], i)):
+        for i in sorted(means, key=lambda i: (-score(i), i)):
             if keys[i] not in seen:
                 seen.add(keys[i])
                 picked.append(i)
@@ -425,10 +427,8 @@ def select_finalists(
         bounds = [best_return - lam * c.complexity for c in candidates]
         for i in sorted(range(len(candidates)), key=lambda i: (-bounds[i], i)):
             picked = chosen()
-            if len(picked) == n:
-                last = picked[-1]
-                if (-bounds[i], i) > (-(means[last] - lam * candidates[last].complexity), last):
-                    break  # no elite left can score above the last finalist
+            if len(picked) == n and (-bounds[i], i) > (-score(picked[-1]), picked[-1]):
+                break  # no elite left can score above the last finalist
             means[i] = float(toolbox.validate([candidates[i]], episodes=episodes)[0])
     finalists = []
     for i in chosen():
