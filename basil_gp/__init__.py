@@ -32,11 +32,12 @@ from .language import export
 from .language.policy import Policy, PolicyFitness, Predicate, Rule, complexity, n_rules
 from .language.syntax import format_number, parse, unparse
 from .language.verify import Lint, VerifyReport, lints, simplify, verify
-from .search import algorithms, edits, operators, surrogate
+from .search import algorithms, edits, operators, surrogate, tuning
 from .search.archive import AddStatus, ArchiveStats, MapElites
 from .search.edits import improve
 from .search.evaluator import test_seeds, validation_seeds
 from .search.toolbox import make_toolbox
+from .search.tuning import tune
 
 __all__ = [
     "AddStatus",
@@ -79,6 +80,8 @@ __all__ = [
     "test_seeds",
     "threshold_sets",
     "trace",
+    "tune",
+    "tuning",
     "unparse",
     "validation_seeds",
     "verify",

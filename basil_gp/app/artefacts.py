@@ -42,6 +42,7 @@ class RunResult:
     config: RunConfig
     edits: list = field(default_factory=list)
     cpu_time: float | None = None
+    tuning: list = field(default_factory=list)
 
     @property
     def test_mean(self) -> float:
@@ -143,7 +144,8 @@ def summary_lines(result: RunResult) -> list[str]:
 
 
 def _edits_line(edits: list[dict]) -> str:
-    """The report's account of the advantage-guided edits.
+    """The report's account of a final local search: the advantage-guided edits or the
+    threshold tuning.
 
     Example:
         >>> _edits_line([{"move": "insert", "accepted": True},
@@ -192,6 +194,7 @@ def report_markdown(result: RunResult) -> str:
 | rules / predicates | {best.n_rules} / {best.complexity} |
 | generations | {result.generations} |
 | advantage-guided edits | {_edits_line(result.edits)} |
+| threshold tuning | {_edits_line(result.tuning)} |
 | search wall time | {result.wall_time:.1f} s |
 | archive | {len(result.archive)} elites, coverage {result.archive.stats.coverage:.0%} |
 | reward threshold | {spec.reward_threshold} |

@@ -68,6 +68,7 @@ class RunConfig:
     horizon: int | None = _schema("horizon")
     improve: int | None = _schema("improve")
     improve_starts: int | None = _schema("improve_starts")
+    tune: int | None = _schema("tune")
     improve_every: int | None = _schema("improve_every")
     improve_stall: int | None = _schema("improve_stall")
     restart: int | None = _schema("restart")

@@ -1,5 +1,5 @@
 """One evolution run end to end: the toolbox, the algorithm, then the final choice
-(edits, simplification, pruning, the held-out test).
+(edits, threshold tuning, simplification, pruning, the held-out test).
 
 The CLI and notebooks call :func:`evolve`. Where the run lives on disk is
 :mod:`~basil_gp.app.run_dir`; what it leaves there, :mod:`~basil_gp.app.artefacts`.
@@ -23,6 +23,7 @@ from ..search.edits import improve
 from ..search.evaluator import test_seeds
 from ..search.pruning import prune
 from ..search.toolbox import make_toolbox
+from ..search.tuning import tune
 from . import checkpoint
 from .artefacts import RunResult, write_artefacts
 from .config import RunConfig
@@ -191,6 +192,7 @@ def evolve(
     assert starts is not None
     finalists = algorithms.select_finalists(archive, toolbox, starts, k=10 * starts)
     chosen, edits = _improve_best(finalists, toolbox, config, spec)
+    chosen, tuning = _tune(chosen, toolbox, config, spec)
     best = simplify(chosen, spec)  # the same action on every state, fewer predicates
     best, best.validation = prune(best, toolbox, chosen.validation)
     # the final choice and its edits are search, too
@@ -203,7 +205,7 @@ def evolve(
     _test_elites(archive, toolbox, seeds, config.test_elites)
     result = RunResult(
         best, test_returns, archive, logbook, generations, search_time, out, config, edits,
-        search_cpu,
+        search_cpu, tuning,
     )
     write_artefacts(result)
     return result
@@ -240,14 +242,33 @@ def _improve(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, 
         return chosen, []
     improved, log = improve(simplify(chosen, spec), toolbox, rounds,  # dead rules freed first
                             significance=FINAL_SIGNIFICANCE)
+    return _validated(improved, chosen, log, toolbox)
+
+
+def _tune(chosen: Policy, toolbox, config: RunConfig, spec) -> tuple[Policy, list[dict]]:
+    """The chosen policy after threshold tuning (:func:`~basil_gp.search.tuning.tune`),
+    kept only if its validation fitness is at least the chosen one's; and the tuning's
+    log. A policy at the task's best possible return is not tuned."""
+    rounds = config.tune  # the task's, set by with_defaults
+    if not rounds or (spec.max_return is not None and chosen.validation >= spec.max_return):
+        return chosen, []
+    tuned, log = tune(simplify(chosen, spec), toolbox, rounds)
+    return _validated(tuned, chosen, log, toolbox)
+
+
+def _validated(changed: Policy, chosen: Policy, log: list[dict],
+               toolbox) -> tuple[Policy, list[dict]]:
+    """``changed`` (the chosen policy after a final local search that logged ``log``),
+    if the search kept a change and the validation episodes confirm it (a fitness at
+    least the chosen one's); else ``chosen``, the kept changes marked ``undone``."""
     if not any(r["accepted"] for r in log):
         return chosen, log
-    improved.validation = float(toolbox.validate([improved])[0])
+    changed.validation = float(toolbox.validate([changed])[0])
     lam = toolbox.evaluator.lam
-    kept = improved.validation - lam * improved.complexity
-    if kept < chosen.validation - lam * chosen.complexity:
+    score = changed.validation - lam * changed.complexity
+    if score < chosen.validation - lam * chosen.complexity:
         return chosen, [{**r, "undone": r["accepted"]} for r in log]
-    return improved, log
+    return changed, log
 
 
 def _initial_population(config: RunConfig, toolbox) -> list[Policy]:

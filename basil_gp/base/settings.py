@@ -193,6 +193,9 @@ _ALL = (
     _s("improve_starts", "int", 1, "the final edits start from each of the N best "
        "distinct elites by validation (of the 10 x N fittest), the best result kept",
        scope="run", minimum=1, per_task=True, metavar="N"),
+    _s("tune", "int", 8, "rounds of threshold tuning of the final policy: each threshold "
+       "moved on a lattice ten times finer than its set, raced on fresh episodes; 0: none",
+       scope="run", minimum=0, per_task=True, metavar="N"),
     _s("improve_every", "int", 0, "every K generations, advantage-guided edits of the "
        "best elite; 0: never", minimum=0, per_task=True, metavar="K"),
     _s("improve_stall", "int", 0, "after every K generations without progress on "

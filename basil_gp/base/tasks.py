@@ -442,6 +442,9 @@ def get_task(
 # in 35 generations; with 30, 166 in 18 (bench/RESULTS.md).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     population=30, generations=20, test_elites=0, iterate_every=1, branch_points=24,
+    # no threshold tuning: a round races 20 moves a predicate for about 300 episodes
+    # each (LunarLander-v3's 30 predicates: 600 moves, some 180,000 episodes a round)
+    tune=0,
     # a branch's value counts to the episode's end: policy iteration's proposals race on
     # real episodes, and whole-episode values rank the rule that really gains higher
     # among them (LunarLander-v3, bench/lunarlander_proposals.py: from a hovering policy
