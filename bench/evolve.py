@@ -41,8 +41,8 @@ TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 def run_seed(task: str, seed: int, **settings) -> dict:
     """``basil evolve TASK --seed SEED`` (plus any RunConfig ``settings``), as plain data:
     the best policy's held-out test mean and std, rules, predicates, text, generations,
-    search wall time and search CPU time (the generations, the final choice and its
-    edits)."""
+    search wall time and search CPU time (the generations, the final choice, its edits
+    and its threshold tuning), and the tuning rounds kept."""
     with tempfile.TemporaryDirectory() as tmp:
         config = RunConfig(env=task, seed=seed, **settings)
         result = evolve(config, Path(tmp) / "run")
@@ -57,6 +57,7 @@ def run_seed(task: str, seed: int, **settings) -> dict:
         "wall_time": result.wall_time,
         "cpu_time": result.cpu_time,
         "policy": unparse(result.best, task, names=True),
+        "tuned": sum(r["accepted"] and not r.get("undone") for r in result.tuning),
     }
 
 

@@ -195,7 +195,7 @@ def evolve(
     chosen, tuning = _tune(chosen, toolbox, config, spec)
     best = simplify(chosen, spec)  # the same action on every state, fewer predicates
     best, best.validation = prune(best, toolbox, chosen.validation)
-    # the final choice and its edits are search, too
+    # the final choice, its edits and its tuning are search, too
     search_time += time.perf_counter() - final_started
     search_cpu += time.process_time() - final_cpu
     best.mean_return = chosen.mean_return  # of the search episodes, before any pruning

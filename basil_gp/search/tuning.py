@@ -140,6 +140,13 @@ def tune(
         ``(policy, log)``: the tuned policy (its fitness from the race that kept it)
         and one record per round: ``round``, ``move`` (``"tune"``), ``gain`` (the kept
         move's lower bound; 0 if none) and ``accepted``.
+
+    Example:
+        >>> from basil_gp import make_toolbox, parse, unparse
+        >>> tb = make_toolbox("MountainCar-v0", seed=0)
+        >>> tuned, log = tune(parse("if s[1] < 0.015 then 0 else 2"), tb, rounds=2)
+        >>> [r["accepted"] for r in log], unparse(tuned).splitlines()[0]
+        ([True, True], 'if s[1] < 0.01 then 0')
     """
     current = Policy(list(policy), policy.fallback)
     log: list[dict] = []
