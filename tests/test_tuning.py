@@ -117,10 +117,12 @@ def test_a_policy_at_the_best_possible_return_is_not_tuned():
     assert run._tune(chosen, tb, config, tb.spec) == (chosen, [])
 
 
+gym.register("BasilTestTuneCartPole-v0",  # a registered copy: no native kernel
+             entry_point="gymnasium.envs.classic_control.cartpole:CartPoleEnv",
+             max_episode_steps=50)
+
+
 def test_gymnasiums_own_envs_get_no_tuning_by_default():
-    gym.register("BasilTestTuneCartPole-v0",  # a registered copy: no native kernel
-                 entry_point="gymnasium.envs.classic_control.cartpole:CartPoleEnv",
-                 max_episode_steps=50)
     assert RunConfig(env="BasilTestTuneCartPole-v0").with_defaults().tune == 0
     assert RunConfig(env="CartPole-v1").with_defaults().tune == 8
 

@@ -73,6 +73,19 @@ def improve_seeds(seed: int, round_: int, branch: int, verify: int, *, key: int 
     return drawn[:branch], drawn[branch:]
 
 
+def tune_seeds(seed: int, round_: int, episodes: int) -> np.ndarray:
+    """Reset seeds of round ``round_`` of :func:`basil_gp.search.tuning.tune`, from a
+    stream of their own (below 500,000).
+
+    Example:
+        >>> s = tune_seeds(0, 0, 1500)
+        >>> len(set(s)), bool((s < 500_000).all()), bool((s == tune_seeds(0, 0, 1500)).all())
+        (1500, True, True)
+    """
+    rng = np.random.default_rng([int(seed), int(round_), 0x7E5E])
+    return rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
+
+
 def validation_seeds(episodes: int) -> np.ndarray:
     """Seeds of the validation episodes: 500,000 + i.
 

@@ -30,11 +30,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..language.policy import Policy, Predicate, Rule
-from .edits import _race, _set_fitness
-from .evaluator import SEARCH_SEED_LIMIT
+from .edits import RACE, _race, _set_fitness
+from .evaluator import tune_seeds
 
 RESOLUTION = 10  # lattice points a step of a threshold set is cut into
-RACE = (100, 400, 1500)  # episodes run by the moves still in the race, stage by stage
+# A move is kept at 1.0 standard errors of its paired gain, as the final edits keep
+# theirs: basil evolve then checks the result on the validation episodes
 SIGNIFICANCE = 1.0
 
 
@@ -96,19 +97,6 @@ def threshold_moves(policy: Policy, thresholds: Sequence[Sequence[float]],
     return moves
 
 
-def tune_seeds(seed: int, round_: int, episodes: int) -> np.ndarray:
-    """Reset seeds of round ``round_`` of :func:`tune`: a stream of their own, below
-    500,000 (never validation or test episodes).
-
-    Example:
-        >>> s = tune_seeds(0, 0, 1500)
-        >>> len(set(s)), bool((s < 500_000).all()), bool((s == tune_seeds(0, 0, 1500)).all())
-        (1500, True, True)
-    """
-    rng = np.random.default_rng([int(seed), int(round_), 0x7E5E])
-    return rng.choice(SEARCH_SEED_LIMIT, size=episodes, replace=False)
-
-
 def tune(
     policy: Policy,
     toolbox,
@@ -121,7 +109,8 @@ def tune(
     """Threshold tuning from ``policy``: at most ``rounds`` rounds.
 
     Each round races every :func:`threshold_moves` move of the policy against it on
-    fresh episodes (:func:`tune_seeds`), paired episode by episode: all run
+    fresh episodes (:func:`~basil_gp.search.evaluator.tune_seeds`), paired episode by
+    episode: all run
     ``stages[0]`` episodes, the best quarter go on to ``stages[1]``, and so on. The
     finalist with the highest lower bound on its paired gain in fitness (mean −
     ``significance`` standard errors) replaces the policy if that bound is above zero;
@@ -134,7 +123,7 @@ def tune(
         rounds: the most rounds.
         resolution: lattice points a step of a threshold set is cut into.
         significance: standard errors a gain must clear.
-        stages: the race's episodes, stage by stage.
+        stages: the race's episodes, stage by stage (the edits' own by default).
 
     Returns:
         ``(policy, log)``: the tuned policy (its fitness from the race that kept it)
