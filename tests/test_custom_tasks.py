@@ -17,6 +17,7 @@ import pytest
 
 import basil_gp as bg
 from basil_gp import export
+from basil_gp.base import tasks
 from basil_gp.app.cli import main
 from basil_gp.search.evaluator import test_seeds
 
@@ -407,3 +408,67 @@ def test_the_gymnasium_backend_is_the_native_kernel():
     through_gymnasium = bg.evaluate(policy, "CartPole-v1", episodes=20, seed=100,
                                     backend="gymnasium")
     assert np.array_equal(native, through_gymnasium) and native.std() > 0
+
+
+# -- defaults derived from what the task's own rollouts show ---------------------------
+
+
+class QuietCar(MyCar):
+    """MyCar that rewards nothing."""
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = super().step(action)
+        return obs, 0.0, terminated, truncated, info
+
+
+@pytest.mark.parametrize("scale", [0.01, 100.0])
+def test_lambda_is_a_share_of_the_return_scale_in_any_units(scale):
+    plain = bg.get_task(make_car)
+    scaled = bg.get_task(lambda: gym.wrappers.TimeLimit(MyCar(reward_scale=scale), 50),
+                         name="scaled_car")
+    assert tasks.return_scale(plain) == pytest.approx(50 * tasks.probe_task(plain).step_reward)
+    assert tasks.return_scale(scaled) == pytest.approx(scale * tasks.return_scale(plain))
+    lam, scaled_lam = (bg.make_toolbox(t).config["lam"] for t in (plain, scaled))
+    assert lam == float(f"{tasks.LAM_SHARE * tasks.return_scale(plain):.2g}") > 0
+    assert scaled_lam == pytest.approx(scale * lam, rel=0.1)  # two significant digits
+    # the same probe states: the same threshold sets whatever the rewards' units
+    assert bg.threshold_sets(plain) == bg.threshold_sets(scaled)
+
+
+def test_a_sparse_reward_is_scaled_by_its_returns_and_no_reward_gives_no_penalty():
+    # CartPole with Sutton and Barto's reward: 0 a step, -1 on failure (a callable: no
+    # documented profile), then a car that rewards nothing
+    sparse = bg.get_task(lambda: gym.make("CartPole-v1", sutton_barto_reward=True),
+                         name="sparse_pole")
+    assert tasks.probe_task(sparse).step_reward == 0.0
+    assert tasks.return_scale(sparse) == 1.0 and tasks.derived_lam(sparse) == 0.001
+    quiet = bg.get_task(lambda: gym.wrappers.TimeLimit(QuietCar(), 50), name="quiet_car")
+    assert tasks.return_scale(quiet) == 0.0 and bg.make_toolbox(quiet).config["lam"] == 0.0
+
+
+def test_documented_tasks_keep_their_lambda_and_gymnasium_envs_validate_by_steps():
+    from basil_gp.search.toolbox import task_defaults
+
+    assert [task_defaults(t)["lam"] for t in ("CartPole-v1", "MountainCar-v0",
+                                              "Acrobot-v1", "LunarLander-v3")] == [
+        1.0, 0.5, 0.25, 0.5]
+    assert bg.make_toolbox("CartPole-v1", lam=3.0).config["lam"] == 3.0  # the user's word
+    # a validation runs at most VALIDATION_STEPS steps, within VALIDATION_RANGE episodes
+    assert task_defaults("LunarLander-v3")["validation_episodes"] == 200  # 1,000 steps
+    assert task_defaults(make_car)["validation_episodes"] == 1000  # 50 steps: the most
+    forced = bg.get_task("CartPole-v1", env_kwargs={"max_episode_steps": 400})
+    assert task_defaults(forced)["validation_episodes"] == 500
+    assert task_defaults("Acrobot-v1")["validation_episodes"] == 1000  # native: all
+
+
+def test_evolve_prints_the_derived_lambda_and_its_reason(in_user_dir):
+    from basil_gp.app.cli import _settings_line
+    from basil_gp.app.config import RunConfig
+
+    line = _settings_line(RunConfig(env="my_envs:MyCar-v0").with_defaults())
+    scale = tasks.return_scale(bg.get_task("my_envs:MyCar-v0"))
+    lam = tasks.derived_lam(bg.get_task("my_envs:MyCar-v0"))
+    assert f"lam {lam} (0.1 % of the return scale {scale:.3g})" in line
+    assert "validation_episodes 1000" in line
+    given = _settings_line(RunConfig(env="my_envs:MyCar-v0", lam=0.2).with_defaults())
+    assert "lam 0.2," in given and "return scale" not in given

@@ -151,7 +151,7 @@ def test_what_a_task_sets_is_a_setting_it_may_set():
         for name, value in profile.defaults.items():
             settings.validate(name, value)
     for name in derived:  # a rule, not one number: the help says it in words
-        assert settings.gymnasium_words(SETTINGS[name]), name
+        assert settings.gymnasium_words(SETTINGS[name]) or SETTINGS[name].default_text, name
 
 
 @pytest.mark.parametrize("task", sorted(tasks.PROFILES))

@@ -330,18 +330,30 @@ def _settings_line(config) -> str:
         basil evolve: CartPole-v1 on its native kernel: population 200, up to 500
         generations, 1 worker; max_rules 2, lam 1.0, episodes 5
     """
+    from ..engine.rollouts import task_kernel
     from ..search.toolbox import derived_defaults, task_defaults
 
     spec = config.task()
     derived = derived_defaults(spec)
     settings = {**task_defaults(spec), **{k: v for k, v in config.toolbox_settings().items()
                                          if v is not None}}
-    keys = ["max_rules", "lam", "episodes", *derived]
-    shown = ", ".join(f"{k} {settings[k]}" for k in keys if settings.get(k) is not None)
-    where = "on its native kernel" if not derived else "on Gymnasium's envs (derived defaults)"
+    keys = list(dict.fromkeys(["max_rules", "lam", "episodes", *derived]))
+    shown = ", ".join(_setting_text(k, settings[k], spec, k in derived and config.lam is None)
+                      for k in keys if settings.get(k) is not None)
+    native = task_kernel(spec) is not None
+    where = "on its native kernel" if native else "on Gymnasium's envs (derived defaults)"
     workers = plural(config.workers, "worker")
     return (f"basil evolve: {spec.id} {where}: population {config.population}, up to "
             f"{config.generations} generations, {workers}; {shown}")
+
+
+def _setting_text(key: str, value, spec, derived_lam: bool) -> str:
+    """``key value``; a λ derived from the task's return scale says so."""
+    if key == "lam" and derived_lam:
+        from ..base.tasks import LAM_SHARE, return_scale
+
+        return f"lam {value} ({LAM_SHARE * 100:g} % of the return scale {return_scale(spec):.3g})"
+    return f"{key} {value}"
 
 
 def _parallel_note(config) -> str | None:

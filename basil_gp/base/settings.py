@@ -26,7 +26,14 @@ from typing import Any
 
 from .checks import check_int
 from .errors import ConfigError
-from .tasks import GYMNASIUM_DEFAULTS, HOLD_SECONDS, PROFILES
+from .tasks import (
+    GYMNASIUM_DEFAULTS,
+    HOLD_SECONDS,
+    LAM_SHARE,
+    PROFILES,
+    VALIDATION_RANGE,
+    VALIDATION_STEPS,
+)
 
 KINDS = ("int", "float", "choice", "text", "texts", "table", "any")
 SCOPES = ("run", "toolbox", "both")
@@ -147,9 +154,10 @@ _ALL = (
     _s("max_rules", "int", 5, "at most K rules", minimum=1, per_task=True, metavar="K"),
     _s("max_predicates", "int", 2, "at most N predicates per rule", minimum=1,
        per_task=True, metavar="N"),
-    _s("lam", "float", 1.0, "penalty λ per predicate: fitness is the mean return less λ "
+    _s("lam", "float", None, "penalty λ per predicate: fitness is the mean return less λ "
        "times the predicates", minimum=0, per_task=True, flag="--lambda", key="lambda",
-       metavar="L"),
+       metavar="L", default_text=f"{LAM_SHARE * 100:g} % of the task's return scale (its "
+       "time limit times the median |reward| of a random step)"),
     _s("population", "int", 200, "population size N", scope="run", minimum=1,
        per_task=True, metavar="N"),
     _s("generations", "int", 500, "most generations G", scope="run", minimum=1,
@@ -179,7 +187,8 @@ _ALL = (
        scope="run", minimum=1, per_task=True, metavar="N"),
     _s("validation_episodes", "int", 1000, "validation episodes (seeds 500,000 + i) that "
        "measure progress and choose the final policy", minimum=1, per_task=True,
-       metavar="N"),
+       metavar="N", gymnasium_text=f"{VALIDATION_STEPS:,} steps over the time limit, "
+       f"{VALIDATION_RANGE[0]:,} to {VALIDATION_RANGE[1]:,}"),
     _s("confirm", "int", 0, "the K fittest policies of each generation get confirm_episodes "
        "more episodes before they meet the archive; 0: none", minimum=0, per_task=True,
        metavar="K"),

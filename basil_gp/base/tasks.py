@@ -212,10 +212,9 @@ PROFILES: dict[str, TaskProfile] = {
         ),
         reward_threshold=200.0,
         # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so
-        # more episodes, fewer validation episodes, room for a heuristic's rules.
-        defaults=dict(
-            max_rules=12, max_predicates=3, lam=0.5, episodes=20, validation_episodes=200
-        ),
+        # more episodes, and room for a heuristic's rules; 200 validation episodes by
+        # the rule of derived_defaults
+        defaults=dict(max_rules=12, max_predicates=3, lam=0.5, episodes=20),
         behaviour_dims=(0, 3),  # mean x (which side it flies) and vy (how fast it descends)
         extra="box2d",
     ),
@@ -457,23 +456,52 @@ GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
 HOLD_SECONDS = 0.3
 
 
-def derived_defaults(spec: TaskSpec, *, native: bool) -> dict[str, Any]:
-    """The defaults a task gets by one rule from where it runs: none on a native
-    kernel (the schema's defaults are those), else :data:`GYMNASIUM_DEFAULTS`, every
-    core as workers, and each branched action held ``HOLD_SECONDS`` of simulated time
-    (the env's ``render_fps``; one step where it has none).
+PROBE_EPISODES = 20  # random-action episodes of a probe of the task...
+PROBE_STEPS = 200  # ...each cut after this many steps
+# A predicate costs this share of the task's return scale where its profile documents
+# no λ: the documented tasks' λ (from the trade-off study) are 0.5 to 2.5 times what
+# this share gives them (CartPole-v1 1.0 against 0.5, MountainCar-v0 0.5 against 0.2,
+# Acrobot-v1 0.25 against 0.5, LunarLander-v3 0.5 against 1.8)
+LAM_SHARE = 0.001
+# On Gymnasium's envs a validation runs at most this many steps (episodes at their time
+# limit), within VALIDATION_RANGE episodes: LunarLander-v3 (1,000 steps) gets 200, about
+# ten seconds on two cores, where each generation validates up to four elites
+VALIDATION_STEPS = 200_000
+VALIDATION_RANGE = (200, 1000)
+
+
+def derived_defaults(spec: TaskSpec, *, native: bool,
+                     documented: Sequence[str] = ()) -> dict[str, Any]:
+    """The defaults a task gets by one rule from what can be measured of it, beneath
+    those its profile documents (``documented``, the keys the rule leaves alone):
+
+    - ``lam``: :data:`LAM_SHARE` of the task's :func:`return_scale` (:func:`derived_lam`);
+    - on a native kernel, nothing else (the schema's defaults are those);
+    - on Gymnasium's envs, :data:`GYMNASIUM_DEFAULTS`, every core as workers, each
+      branched action held ``HOLD_SECONDS`` of simulated time (the env's
+      ``render_fps``; one step where it has none), and ``VALIDATION_STEPS`` over the
+      time limit as validation episodes, within ``VALIDATION_RANGE``.
 
     Example:
         >>> derived_defaults(get_task("CartPole-v1"), native=True)
-        {}
-        >>> d = derived_defaults(get_task("CartPole-v1"), native=False)
-        >>> d["population"], d["iterate_every"], d["branch_hold"], d["branch_horizon"]
-        (30, 1, 15, 0)
+        {'lam': 0.5}
+        >>> d = derived_defaults(get_task("CartPole-v1"), native=False, documented=["lam"])
+        >>> d["population"], d["iterate_every"], d["branch_hold"], d["validation_episodes"]
+        (30, 1, 15, 400)
     """
+    derived: dict[str, Any] = {}
+    if "lam" not in documented:
+        derived["lam"] = derived_lam(spec)
     if native:
-        return {}
+        return derived
     hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
-    return {**GYMNASIUM_DEFAULTS, "workers": os.cpu_count() or 1, "branch_hold": hold}
+    low, high = VALIDATION_RANGE
+    limit = spec.max_episode_steps or PROBE_STEPS
+    validation = min(high, max(low, VALIDATION_STEPS // limit))
+    derived.update(GYMNASIUM_DEFAULTS, workers=os.cpu_count() or 1, branch_hold=hold)
+    if "validation_episodes" not in documented:
+        derived["validation_episodes"] = validation
+    return derived
 
 
 def task_profile(task: str | TaskSpec | Callable[[], Any], *, native: bool) -> TaskProfile:
@@ -509,7 +537,8 @@ def task_profile(task: str | TaskSpec | Callable[[], Any], *, native: bool) -> T
         action_names=spec.action_names,
         max_return=spec.max_return,  # the documented one, unless the env was changed
         kernel=profile.kernel if native else None,
-        defaults={**derived_defaults(spec, native=native), **profile.defaults},
+        defaults={**derived_defaults(spec, native=native, documented=list(profile.defaults)),
+                  **profile.defaults},
     )
 
 
@@ -764,7 +793,7 @@ def _missing_extra_message(task_id: str, exc: Exception) -> str:
 
 
 def threshold_sets(
-    task: str | TaskSpec, n: int = 21, *, seed: int = 0, episodes: int = 20
+    task: str | TaskSpec, n: int = 21, *, seed: int = 0, episodes: int = PROBE_EPISODES
 ) -> tuple[tuple[float, ...], ...]:
     """Per state variable, the sorted values a predicate threshold may take.
 
@@ -785,7 +814,8 @@ def threshold_sets(
     low = np.array(spec.obs_low, dtype=float)
     high = np.array(spec.obs_high, dtype=float)
     bounded = np.isfinite(low) & np.isfinite(high) & (high - low < 1e3)
-    seen_lo, seen_hi = _rollout_range(spec, seed=seed, episodes=episodes)
+    probe = probe_task(spec, seed=seed, episodes=episodes)
+    seen_lo, seen_hi = probe.low, probe.high
     moves = seen_hi > seen_lo
     low = np.where(moves, np.maximum(seen_lo, low), np.where(bounded, low, seen_lo))
     high = np.where(moves, np.minimum(seen_hi, high), np.where(bounded, high, seen_hi))
@@ -811,23 +841,95 @@ def _grid(lo: float, hi: float, step: float) -> tuple[float, ...]:
     return tuple(sorted(values))
 
 
-def _rollout_range(spec: TaskSpec, *, seed: int, episodes: int) -> tuple[np.ndarray, np.ndarray]:
-    env = spec.make_env()
-    env.action_space.seed(seed)
-    states = []
-    try:
-        for i in range(episodes):
-            obs, _ = env.reset(seed=seed + i)
-            states.append(obs)
-            for _ in range(200):
-                obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+@dataclass(frozen=True)
+class TaskProbe:
+    """What short random-action rollouts of a task show (:func:`probe_task`).
+
+    Attributes:
+        low, high: per state variable, the 1st and 99th percentiles of the states seen.
+        step_reward: the median |reward| of a step.
+        largest_return: the largest |return| of an episode (cut at ``PROBE_STEPS``).
+    """
+
+    low: np.ndarray
+    high: np.ndarray
+    step_reward: float
+    largest_return: float
+
+
+_PROBES: dict[str, TaskProbe] = {}
+
+
+def probe_task(task: str | TaskSpec, *, seed: int = 0,
+               episodes: int = PROBE_EPISODES) -> TaskProbe:
+    """Random-action rollouts of ``task`` (reset seeds ``seed + i``, the action space
+    seeded with ``seed``), as the first generation's random policies see it; measured
+    once per task and process.
+
+    Example:
+        >>> probe = probe_task("CartPole-v1")
+        >>> probe.step_reward, bool(probe.low[2] < 0 < probe.high[2])
+        (1.0, True)
+    """
+    spec = get_task(task)
+    key = repr((spec, seed, episodes))
+    if key not in _PROBES:
+        env = spec.make_env()
+        env.action_space.seed(seed)
+        states, rewards, returns = [], [], []
+        try:
+            for i in range(episodes):
+                obs, _ = env.reset(seed=seed + i)
                 states.append(obs)
-                if terminated or truncated:
-                    break
-    finally:
-        env.close()
-    seen = np.asarray(states, dtype=float)
-    return np.percentile(seen, 1, axis=0), np.percentile(seen, 99, axis=0)
+                total = 0.0
+                for _ in range(PROBE_STEPS):
+                    obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+                    states.append(obs)
+                    rewards.append(abs(float(reward)))
+                    total += float(reward)
+                    if terminated or truncated:
+                        break
+                returns.append(abs(total))
+        finally:
+            env.close()
+        seen = np.asarray(states, dtype=float)
+        _PROBES[key] = TaskProbe(
+            low=np.percentile(seen, 1, axis=0),
+            high=np.percentile(seen, 99, axis=0),
+            step_reward=float(np.median(rewards)) if rewards else 0.0,
+            largest_return=max(returns, default=0.0),
+        )
+    return _PROBES[key]
+
+
+def return_scale(task: str | TaskSpec) -> float:
+    """How large the task's returns are: its time limit times the median |reward| of a
+    step of :func:`probe_task`; where most steps reward nothing (a sparse reward), the
+    largest |return| of the probe's episodes; 0 where no step rewarded anything.
+
+    Example:
+        >>> return_scale("CartPole-v1")  # 500 steps of reward 1
+        500.0
+        >>> return_scale(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}))
+        1.0
+    """
+    spec = get_task(task)
+    probe = probe_task(spec)
+    if probe.step_reward > 0:
+        return (spec.max_episode_steps or PROBE_STEPS) * probe.step_reward
+    return probe.largest_return
+
+
+def derived_lam(task: str | TaskSpec) -> float:
+    """λ for a task that documents none: :data:`LAM_SHARE` of its :func:`return_scale`
+    (two significant digits), so that a predicate costs the same share of the return
+    whatever the rewards' units.
+
+    Example:
+        >>> derived_lam("CartPole-v1"), derived_lam("MountainCar-v0")
+        (0.5, 0.2)
+    """
+    return float(f"{LAM_SHARE * return_scale(task):.2g}")
 
 
 def check_policy_fits(policy, task: str | TaskSpec) -> None:

@@ -67,21 +67,28 @@ def task_defaults(task) -> dict:
 
 
 def derived_defaults(spec: TaskSpec) -> dict:
-    """The toolbox settings a task without a native kernel (any task a user brings)
-    gets, by one rule (:func:`basil_gp.base.tasks.derived_defaults`): search by policy
-    iteration on action values every generation (``iterate_every=1``), branching at
-    ``branch_points`` points of each episode and holding each action
-    :data:`~basil_gp.base.tasks.HOLD_SECONDS` of simulated time (the env's ``render_fps``;
-    one step where it has none), each value counting to the episode's end. Tasks with
-    a native kernel keep the genetic algorithm and edits they are tuned for.
+    """The toolbox settings ``spec`` gets by the rule of
+    :func:`basil_gp.base.tasks.derived_defaults`, beneath those its profile documents:
+    λ from the task's return scale where the profile gives none; on a task without a
+    native kernel (any task a user brings), also policy iteration on action values every
+    generation (``iterate_every=1``), branching at ``branch_points`` points of each
+    episode and holding each action :data:`~basil_gp.base.tasks.HOLD_SECONDS` of
+    simulated time (the env's ``render_fps``; one step where it has none), each value
+    counting to the episode's end, and validation episodes from the time limit. Tasks
+    with a native kernel keep the genetic algorithm and edits they are tuned for.
 
     Example:
         >>> derived_defaults(get_task("CartPole-v1"))
         {}
         >>> derived_defaults(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}))
-        {'iterate_every': 1, 'branch_points': 24, 'branch_horizon': 0, 'branch_hold': 15}
+        ... # doctest: +NORMALIZE_WHITESPACE
+        {'iterate_every': 1, 'branch_points': 24, 'branch_horizon': 0, 'branch_hold': 15,
+         'validation_episodes': 400}
     """
-    derived = tasks.derived_defaults(spec, native=task_kernel(spec) is not None)
+    profile = spec.profile
+    documented = list(profile.defaults) if profile is not None else []
+    derived = tasks.derived_defaults(spec, native=task_kernel(spec) is not None,
+                                     documented=documented)
     return {k: v for k, v in derived.items() if k in BASE_DEFAULTS}
 
 
