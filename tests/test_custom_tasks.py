@@ -142,6 +142,10 @@ def test_evolve_a_users_env_as_a_user_runs_it(user_dir, tmp_path, how):
     assert_speaks_names(printed_policy(done.stdout))
     config = json.loads((out / "config.json").read_text())
     assert config["env"] == "my_envs:MyCar-v0"
+    # the report lists the settings as resolved: the λ derived from the return scale
+    report = (out / "report.md").read_text()
+    assert f"| `lam` | `{tasks.derived_lam(make_car)}` |" in report
+    assert "| `validation_episodes` | `10` |" in report
     assert config["variables"] == VARIABLES.split(",")
     assert config["actions"] == ACTIONS.split(",")
 

@@ -162,6 +162,27 @@ def _edits_line(edits: list[dict]) -> str:
     return f"{len(kept)} kept in {plural(len(edits), 'round')}{moves}{undone}"
 
 
+def _resolved(config: RunConfig) -> dict:
+    """The run's settings, each toolbox setting left to the task (``None``) as the task's
+    defaults resolve it: the λ, episodes and validation episodes the search ran with.
+
+    Example:
+        >>> _resolved(RunConfig(env="Acrobot-v1", episodes=7))["lam"]
+        0.25
+    """
+    from ..base.settings import RUN_SETTINGS
+    from ..search.toolbox import task_defaults
+
+    resolved = task_defaults(config.task())
+    data = config.to_dict()
+    for name, value in data.items():
+        setting = RUN_SETTINGS.get(name)
+        exact_count = name == "max_rules" and config.rules is not None
+        if value is None and setting is not None and setting.in_toolbox and not exact_count:
+            data[name] = resolved.get(setting.keyword)
+    return data
+
+
 def report_markdown(result: RunResult) -> str:
     """report.md: the run's config, its results table and the best policy.
 
@@ -179,7 +200,7 @@ def report_markdown(result: RunResult) -> str:
         True
     """
     spec = result.config.task()
-    cfg = {k: v for k, v in result.config.to_dict().items() if v not in (None, [], "")}
+    cfg = {k: v for k, v in _resolved(result.config).items() if v not in (None, [], "")}
     rows = "\n".join(f"| `{k}` | `{v}` |" for k, v in cfg.items())
     best = result.best
     n_test = len(result.test_returns)
