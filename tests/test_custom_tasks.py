@@ -17,8 +17,8 @@ import pytest
 
 import basil_gp as bg
 from basil_gp import export
-from basil_gp.base import tasks
 from basil_gp.app.cli import main
+from basil_gp.base import tasks
 from basil_gp.search.evaluator import test_seeds
 
 VARIABLES = "position,velocity"
