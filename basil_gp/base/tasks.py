@@ -495,12 +495,11 @@ def derived_defaults(spec: TaskSpec, *, native: bool,
     if native:
         return derived
     hold = max(1, round(HOLD_SECONDS * spec.fps)) if spec.fps else 1
-    low, high = VALIDATION_RANGE
-    limit = spec.max_episode_steps or PROBE_STEPS
-    validation = min(high, max(low, VALIDATION_STEPS // limit))
     derived.update(GYMNASIUM_DEFAULTS, workers=os.cpu_count() or 1, branch_hold=hold)
     if "validation_episodes" not in documented:
-        derived["validation_episodes"] = validation
+        low, high = VALIDATION_RANGE
+        per_episode = spec.max_episode_steps or PROBE_STEPS
+        derived["validation_episodes"] = min(high, max(low, VALIDATION_STEPS // per_episode))
     return derived
 
 
@@ -863,8 +862,8 @@ _PROBES: dict[str, TaskProbe] = {}
 def probe_task(task: str | TaskSpec, *, seed: int = 0,
                episodes: int = PROBE_EPISODES) -> TaskProbe:
     """Random-action rollouts of ``task`` (reset seeds ``seed + i``, the action space
-    seeded with ``seed``), as the first generation's random policies see it; measured
-    once per task and process.
+    seeded with ``seed``), the states and rewards an untrained search starts among;
+    measured once per task and process.
 
     Example:
         >>> probe = probe_task("CartPole-v1")
