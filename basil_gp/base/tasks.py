@@ -213,7 +213,9 @@ PROFILES: dict[str, TaskProfile] = {
         reward_threshold=200.0,
         # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so
         # more episodes, and room for a heuristic's rules; 200 validation episodes by
-        # the rule of derived_defaults
+        # the rule of derived_defaults. lam: the rule's 1.8 (its return scale, 1,000
+        # steps of a median |reward| of 1.85, is far above its returns) left seed 0 from
+        # scratch at -33.21 with 2 predicates, against 152.95 (bench/results/NOTES.md)
         defaults=dict(max_rules=12, max_predicates=3, lam=0.5, episodes=20),
         behaviour_dims=(0, 3),  # mean x (which side it flies) and vy (how fast it descends)
         extra="box2d",
@@ -459,7 +461,7 @@ HOLD_SECONDS = 0.3
 PROBE_EPISODES = 20  # random-action episodes of a probe of the task...
 PROBE_STEPS = 200  # ...each cut after this many steps
 # A predicate costs this share of the task's return scale where its profile documents
-# no λ: the documented tasks' λ (from the trade-off study) are 0.5 to 2.5 times what
+# no λ: the documented tasks' λ (each with its measured reason) are 0.28 to 2.5 times what
 # this share gives them (CartPole-v1 1.0 against 0.5, MountainCar-v0 0.5 against 0.2,
 # Acrobot-v1 0.25 against 0.5, LunarLander-v3 0.5 against 1.8)
 LAM_SHARE = 0.001
