@@ -171,9 +171,9 @@ def _resolved(config: RunConfig) -> dict:
         0.25
     """
     from ..base.settings import RUN_SETTINGS
-    from ..search.toolbox import task_defaults
+    from ..search.toolbox import resolved_settings
 
-    resolved = task_defaults(config.task())
+    resolved = resolved_settings(config.task(), **config.toolbox_settings())
     data = config.to_dict()
     for name, value in data.items():
         setting = RUN_SETTINGS.get(name)

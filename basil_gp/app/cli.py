@@ -331,12 +331,11 @@ def _settings_line(config) -> str:
         generations, 1 worker; max_rules 2, lam 1.0, episodes 5
     """
     from ..engine.rollouts import task_kernel
-    from ..search.toolbox import derived_defaults, task_defaults
+    from ..search.toolbox import derived_defaults, resolved_settings
 
     spec = config.task()
     derived = derived_defaults(spec)
-    settings = {**task_defaults(spec), **{k: v for k, v in config.toolbox_settings().items()
-                                         if v is not None}}
+    settings = resolved_settings(spec, **config.toolbox_settings())
     keys = list(dict.fromkeys(["max_rules", "lam", "episodes", *derived]))
     shown = ", ".join(_setting_text(k, settings[k], spec, k in derived and config.lam is None)
                       for k in keys if settings.get(k) is not None)

@@ -66,6 +66,18 @@ def task_defaults(task) -> dict:
     return {**BASE_DEFAULTS, **{k: v for k, v in defaults.items() if k in BASE_DEFAULTS}}
 
 
+def resolved_settings(task, **config) -> dict:
+    """The settings :func:`make_toolbox` runs ``task`` with: the task's defaults
+    (:func:`task_defaults`), then those of ``config`` that are not ``None``.
+
+    Example:
+        >>> s = resolved_settings("Acrobot-v1", lam=None, episodes=7)
+        >>> s["lam"], s["episodes"]
+        (0.25, 7)
+    """
+    return {**task_defaults(task), **{k: v for k, v in config.items() if v is not None}}
+
+
 def derived_defaults(spec: TaskSpec) -> dict:
     """The toolbox settings ``spec`` gets by the rule of
     :func:`basil_gp.base.tasks.derived_defaults`, beneath those its profile documents:
@@ -177,7 +189,7 @@ def make_toolbox(
             f"allowed: {', '.join(sorted(BASE_DEFAULTS))}"
         )
     profile = task_profile(spec)
-    cfg = {**task_defaults(spec), **{k: v for k, v in config.items() if v is not None}}
+    cfg = resolved_settings(spec, **config)
     seed = 0 if seed is None else int(seed)
     _check_config(cfg)
 
