@@ -465,6 +465,22 @@ def test_documented_tasks_keep_their_lambda_and_gymnasium_envs_validate_by_steps
     assert task_defaults("Acrobot-v1")["validation_episodes"] == 1000  # native: all
 
 
+def test_a_documented_lambda_follows_keyword_arguments_that_rescale_the_returns():
+    from basil_gp.search.toolbox import task_defaults
+
+    def lam(**kwargs):
+        return task_defaults(bg.get_task("CartPole-v1", env_kwargs=kwargs))["lam"]
+
+    # Sutton and Barto's reward: returns of 0 or -1 rather than up to 500
+    assert lam(sutton_barto_reward=True) == pytest.approx(1.0 * 1 / 500)
+    assert lam(max_episode_steps=2000) == 4.0  # four times the return scale
+    assert lam(max_episode_steps=1000) == 1.0  # twice: within RESCALE_FACTOR, as documented
+    assert task_defaults(bg.get_task("CartPole-v1", max_episode_steps=2000))["lam"] == 4.0
+    assert lam() == 1.0
+    assert bg.make_toolbox(bg.get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}),
+                           lam=0.5).config["lam"] == 0.5  # the user's word
+
+
 def test_evolve_prints_the_derived_lambda_and_its_reason(in_user_dir):
     from basil_gp.app.cli import _settings_line
     from basil_gp.app.config import RunConfig
@@ -476,3 +492,6 @@ def test_evolve_prints_the_derived_lambda_and_its_reason(in_user_dir):
     assert "validation_episodes 1000" in line
     given = _settings_line(RunConfig(env="my_envs:MyCar-v0", lam=0.2).with_defaults())
     assert "lam 0.2," in given and "return scale" not in given
+    sparse = RunConfig(env="CartPole-v1", env_kwargs={"sutton_barto_reward": True})
+    assert ("lam 0.002 (CartPole-v1's documented 1.0 scaled by the return scale, 500 as "
+            "registered, 1 here)") in _settings_line(sparse.with_defaults())

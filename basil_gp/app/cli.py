@@ -337,7 +337,7 @@ def _settings_line(config) -> str:
     derived = derived_defaults(spec)
     settings = resolved_settings(spec, **config.toolbox_settings())
     keys = list(dict.fromkeys(["max_rules", "lam", "episodes", *derived]))
-    shown = ", ".join(_setting_text(k, settings[k], spec, k in derived and config.lam is None)
+    shown = ", ".join(_setting_text(k, settings[k], spec, k in derived, config.lam is None)
                       for k in keys if settings.get(k) is not None)
     native = task_kernel(spec) is not None
     where = "on its native kernel" if native else "on Gymnasium's envs (derived defaults)"
@@ -346,13 +346,20 @@ def _settings_line(config) -> str:
             f"{config.generations} generations, {workers}; {shown}")
 
 
-def _setting_text(key: str, value, spec, derived_lam: bool) -> str:
-    """``key value``; a λ derived from the task's return scale says so."""
-    if key == "lam" and derived_lam:
-        from ..base.tasks import LAM_SHARE, return_scale
+def _setting_text(key: str, value, spec, derived: bool, default_lam: bool) -> str:
+    """``key value``; a default λ derived from the task's return scale, or a documented
+    one scaled with it, says so."""
+    if key != "lam" or not default_lam:
+        return f"{key} {value}"
+    from ..base.tasks import LAM_SHARE, get_task, return_scale
 
+    if derived:
         return f"lam {value} ({LAM_SHARE * 100:g} % of the return scale {return_scale(spec):.3g})"
-    return f"{key} {value}"
+    documented = spec.profile.defaults["lam"] if spec.profile else value
+    if value == documented:
+        return f"lam {value}"
+    return (f"lam {value} ({spec.id}'s documented {documented} scaled by the return scale, "
+            f"{return_scale(get_task(spec.id)):.3g} as registered, {return_scale(spec):.3g} here)")
 
 
 def _parallel_note(config) -> str | None:

@@ -532,14 +532,16 @@ def task_profile(task: str | TaskSpec | Callable[[], Any], *, native: bool) -> T
         behaviour_dims=tuple(range(min(2, spec.obs_dim))),
         finite_observations=spec.finite_observations,
     )
+    own = dict(profile.defaults)
+    if "lam" in own:
+        own["lam"] = documented_lam(spec, own["lam"])
     return replace(
         profile,
         obs_names=spec.obs_names,
         action_names=spec.action_names,
         max_return=spec.max_return,  # the documented one, unless the env was changed
         kernel=profile.kernel if native else None,
-        defaults={**derived_defaults(spec, native=native, documented=list(profile.defaults)),
-                  **profile.defaults},
+        defaults={**derived_defaults(spec, native=native, documented=list(own)), **own},
     )
 
 
@@ -931,6 +933,36 @@ def derived_lam(task: str | TaskSpec) -> float:
         (0.5, 0.2)
     """
     return float(f"{LAM_SHARE * return_scale(task):.2g}")
+
+
+# A documented λ is measured on the env as registered. Where keyword arguments or a time
+# limit change the task's return scale by more than this factor either way (CartPole-v1's
+# sutton_barto_reward: from 500 to 1), it is scaled with the return scale; within it
+# (LunarLander-v3's wind: 1,846 to 1,8xx) it stays as documented.
+RESCALE_FACTOR = 2.0
+
+
+def documented_lam(spec: TaskSpec, lam: float) -> float:
+    """The documented ``lam`` of ``spec``'s profile, for ``spec``. If the env is the one
+    registered, or its return scale (:func:`return_scale`) is within
+    :data:`RESCALE_FACTOR` of the registered env's, this is ``lam``. Otherwise it is
+    ``lam`` times the ratio of the two scales, to two significant digits, so that a
+    predicate costs the same share of the return.
+
+    Example:
+        >>> documented_lam(get_task("CartPole-v1"), 1.0)
+        1.0
+        >>> documented_lam(get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}), 1.0)
+        0.002
+    """
+    registered = get_task(spec.id)
+    if (not spec.is_custom and spec.max_episode_steps == registered.max_episode_steps):
+        return lam
+    base = return_scale(registered)
+    ratio = return_scale(spec) / base if base > 0 else 1.0
+    if 1 / RESCALE_FACTOR <= ratio <= RESCALE_FACTOR:
+        return lam
+    return float(f"{lam * ratio:.2g}")
 
 
 def check_policy_fits(policy, task: str | TaskSpec) -> None:
