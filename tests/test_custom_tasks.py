@@ -445,7 +445,7 @@ def test_a_sparse_reward_is_scaled_by_its_returns_and_no_reward_gives_no_penalty
     sparse = bg.get_task(lambda: gym.make("CartPole-v1", sutton_barto_reward=True),
                          name="sparse_pole")
     assert tasks.probe_task(sparse).step_reward == 0.0
-    assert tasks.return_scale(sparse) == 1.0 and tasks.derived_lam(sparse) == 0.001
+    assert tasks.return_scale(sparse) == 1.0 and tasks.derived_lam(sparse) == 0.00025
     quiet = bg.get_task(lambda: gym.wrappers.TimeLimit(QuietCar(), 50), name="quiet_car")
     assert tasks.return_scale(quiet) == 0.0 and bg.make_toolbox(quiet).config["lam"] == 0.0
 
@@ -488,7 +488,7 @@ def test_evolve_prints_the_derived_lambda_and_its_reason(in_user_dir):
     line = _settings_line(RunConfig(env="my_envs:MyCar-v0").with_defaults())
     scale = tasks.return_scale(bg.get_task("my_envs:MyCar-v0"))
     lam = tasks.derived_lam(bg.get_task("my_envs:MyCar-v0"))
-    assert f"lam {lam} (0.1 % of the return scale {scale:.3g})" in line
+    assert f"lam {lam} (0.025 % of the return scale {scale:.3g})" in line
     assert "validation_episodes 1000" in line
     given = _settings_line(RunConfig(env="my_envs:MyCar-v0", lam=0.2).with_defaults())
     assert "lam 0.2," in given and "return scale" not in given

@@ -260,5 +260,5 @@ def test_a_task_without_a_kernel_gets_policy_iteration_by_default():
         return env
 
     assert derived_defaults(get_task(no_fps)) == dict(
-        lam=0.5, iterate_every=1, branch_points=24, branch_hold=1, branch_horizon=0,
+        lam=0.12, iterate_every=1, branch_points=24, branch_hold=1, branch_horizon=0,
         validation_episodes=400)

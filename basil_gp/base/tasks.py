@@ -213,9 +213,9 @@ PROFILES: dict[str, TaskProfile] = {
         reward_threshold=200.0,
         # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so
         # more episodes, and room for a heuristic's rules; 200 validation episodes by
-        # the rule of derived_defaults. lam: the rule's 1.8 (its return scale, 1,000
-        # steps of a median |reward| of 1.85, is far above its returns) left seed 0 from
-        # scratch at -33.21 with 2 predicates, against 152.95 (bench/results/NOTES.md)
+        # the rule of derived_defaults. lam: from scratch seeds 0-2 reach 152.95,
+        # 159.64 and 139.39, against 116.26, 149.82 and 49.65 with the rule's 0.46 (and
+        # -33.21 on seed 0 with the 1.8 of a share of 0.1 %; bench/results/NOTES.md)
         defaults=dict(max_rules=12, max_predicates=3, lam=0.5, episodes=20),
         behaviour_dims=(0, 3),  # mean x (which side it flies) and vy (how fast it descends)
         extra="box2d",
@@ -461,10 +461,15 @@ HOLD_SECONDS = 0.3
 PROBE_EPISODES = 20  # random-action episodes of a probe of the task...
 PROBE_STEPS = 200  # ...each cut after this many steps
 # A predicate costs this share of the task's return scale where its profile documents
-# no λ: the documented tasks' λ (each with its measured reason) are 0.28 to 2.5 times what
-# this share gives them (CartPole-v1 1.0 against 0.5, MountainCar-v0 0.5 against 0.2,
-# Acrobot-v1 0.25 against 0.5, LunarLander-v3 0.5 against 1.8)
-LAM_SHARE = 0.001
+# no λ. Too large a share collapses a search to a predicate or two, too small a one only
+# lets policies grow: at 0.1 % LunarLander-v3 (its random steps reward far more than a
+# good policy's) got 1.8 and from scratch seed 0 ended at -33.21 with 2 predicates; at
+# this share it gets 0.46 and seeds 0-2 reach 49.65 to 149.82, and the paper's tasks run
+# as tasks never seen score the same at both (bench/results/NOTES.md). The documented
+# tasks' λ are 1.1 to 10 times what it gives them (CartPole-v1 1.0 against 0.12,
+# MountainCar-v0 0.5 against 0.05, Acrobot-v1 0.25 against 0.12, LunarLander-v3 0.5
+# against 0.46)
+LAM_SHARE = 0.00025
 # On Gymnasium's envs a validation runs at most this many steps (episodes at their time
 # limit), within VALIDATION_RANGE episodes: LunarLander-v3 (1,000 steps) gets 200, about
 # ten seconds on two cores, where each generation validates up to four elites
@@ -486,7 +491,7 @@ def derived_defaults(spec: TaskSpec, *, native: bool,
 
     Example:
         >>> derived_defaults(get_task("CartPole-v1"), native=True)
-        {'lam': 0.5}
+        {'lam': 0.12}
         >>> d = derived_defaults(get_task("CartPole-v1"), native=False, documented=["lam"])
         >>> d["population"], d["iterate_every"], d["branch_hold"], d["validation_episodes"]
         (30, 1, 15, 400)
@@ -930,7 +935,7 @@ def derived_lam(task: str | TaskSpec) -> float:
 
     Example:
         >>> derived_lam("CartPole-v1"), derived_lam("MountainCar-v0")
-        (0.5, 0.2)
+        (0.12, 0.05)
     """
     return float(f"{LAM_SHARE * return_scale(task):.2g}")
 
