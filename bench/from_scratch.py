@@ -8,6 +8,7 @@ tests), then the median and the worst seed, and the median seed's policy.
 
     python bench/from_scratch.py                          # LunarLander-v3, seeds 0-2
     python bench/from_scratch.py --task my_envs:MyCar-v0 --seeds 5 -- --variables x,v
+    python bench/from_scratch.py --first 3 --seeds 2       # seeds 3 and 4
 """
 
 from __future__ import annotations
@@ -51,16 +52,17 @@ def run(task: str, seed: int, extra: list[str], out: Path) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="LunarLander-v3")
-    parser.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 (3)")
+    parser.add_argument("--seeds", type=int, default=3, help="how many seeds (3)")
+    parser.add_argument("--first", type=int, default=0, help="the first seed (0)")
     parser.add_argument("extra", nargs="*", help="more flags for basil evolve, after --")
     args = parser.parse_args(argv)
     print(f"command: {machine.command()}")
     print(f"machine: {machine.describe()}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for seed in range(args.seeds):
+        for seed in range(args.first, args.first + args.seeds):
             row = run(args.task, seed, args.extra, Path(tmp) / f"seed{seed}")
-            if seed == 0:
+            if not rows:
                 print(row["settings"])
                 print("| seed | held-out test (1,000 episodes) | rules | predicates "
                       "| generations | wall |")

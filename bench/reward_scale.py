@@ -1,8 +1,8 @@
 """The same task in other reward units: λ derived from the return scale against a fixed λ.
 
 CartPole-v1's rewards multiplied by a factor c (a callable task, so no documented profile:
-the Gymnasium path and the derived defaults), searched with the derived λ (0.1 % of the
-return scale) and with the schema's former fixed λ = 1: the held-out test return over
+the Gymnasium path and the derived defaults), searched with the derived λ (``LAM_SHARE`` of
+the return scale) and with the schema's former fixed λ = 1: the held-out test return over
 1,000 episodes, divided by c, and the policy's size. With the fixed λ a predicate costs
 a hundred times more of the return at c = 0.01 and a hundred times less at c = 100.
 

@@ -434,7 +434,7 @@ def test_lambda_is_a_share_of_the_return_scale_in_any_units(scale):
     assert tasks.return_scale(scaled) == pytest.approx(scale * tasks.return_scale(plain))
     lam, scaled_lam = (bg.make_toolbox(t).config["lam"] for t in (plain, scaled))
     assert lam == float(f"{tasks.LAM_SHARE * tasks.return_scale(plain):.2g}") > 0
-    assert scaled_lam == pytest.approx(scale * lam, rel=0.1)  # two significant digits
+    assert scaled_lam == pytest.approx(scale * lam, rel=1e-12)  # the same two digits
     # the same probe states: the same threshold sets whatever the rewards' units
     assert bg.threshold_sets(plain) == bg.threshold_sets(scaled)
 

@@ -20,6 +20,7 @@ import os
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from decimal import ROUND_HALF_EVEN, Decimal
 from typing import Any
 
 import numpy as np
@@ -930,14 +931,29 @@ def return_scale(task: str | TaskSpec) -> float:
 
 def derived_lam(task: str | TaskSpec) -> float:
     """λ for a task that documents none: :data:`LAM_SHARE` of its :func:`return_scale`
-    (two significant digits), so that a predicate costs the same share of the return
-    whatever the rewards' units.
+    (two significant digits, :func:`two_digits`), so that a predicate costs the same
+    share of the return whatever the rewards' units.
 
     Example:
         >>> derived_lam("CartPole-v1"), derived_lam("MountainCar-v0")
         (0.12, 0.05)
     """
-    return float(f"{LAM_SHARE * return_scale(task):.2g}")
+    return two_digits(LAM_SHARE * return_scale(task))
+
+
+def two_digits(x: float) -> float:
+    """``x`` to two significant digits, a half to the even digit in decimal, so that a λ
+    scales exactly with the rewards' units (binary floats round 0.125 down and 0.00125 up).
+
+    Example:
+        >>> two_digits(0.125), two_digits(0.00125), two_digits(12.5), two_digits(0.461576)
+        (0.12, 0.0012, 12.0, 0.46)
+    """
+    if x == 0 or not math.isfinite(x):
+        return float(x)
+    exact = Decimal(f"{x:.12g}")  # without the binary product's last-digit noise
+    step = Decimal(1).scaleb(exact.adjusted() - 1)
+    return float(exact.quantize(step, rounding=ROUND_HALF_EVEN))
 
 
 # A documented λ is measured on the env as registered. Where keyword arguments or a time
@@ -967,7 +983,7 @@ def documented_lam(spec: TaskSpec, lam: float) -> float:
     ratio = return_scale(spec) / base if base > 0 else 1.0
     if 1 / RESCALE_FACTOR <= ratio <= RESCALE_FACTOR:
         return lam
-    return float(f"{lam * ratio:.2g}")
+    return two_digits(lam * ratio)
 
 
 def check_policy_fits(policy, task: str | TaskSpec) -> None:
