@@ -433,10 +433,20 @@ def test_lambda_is_a_share_of_the_return_scale_in_any_units(scale):
     assert tasks.return_scale(plain) == pytest.approx(50 * tasks.probe_task(plain).step_reward)
     assert tasks.return_scale(scaled) == pytest.approx(scale * tasks.return_scale(plain))
     lam, scaled_lam = (bg.make_toolbox(t).config["lam"] for t in (plain, scaled))
-    assert lam == float(f"{tasks.LAM_SHARE * tasks.return_scale(plain):.2g}") > 0
+    assert lam == tasks.two_digits(tasks.LAM_SHARE * tasks.return_scale(plain)) > 0
     assert scaled_lam == pytest.approx(scale * lam, rel=1e-12)  # the same two digits
     # the same probe states: the same threshold sets whatever the rewards' units
     assert bg.threshold_sets(plain) == bg.threshold_sets(scaled)
+
+
+@pytest.mark.parametrize("digits", ["1.25", "3.35", "4.65", "4.62", "9.94", "7.0", "1.05"])
+def test_two_digits_rounds_alike_in_any_power_of_ten(digits):
+    from decimal import Decimal
+
+    expected = float(Decimal(digits).quantize(Decimal("0.1"), rounding="ROUND_HALF_EVEN"))
+    for exponent in range(-6, 6):
+        x = float(Decimal(digits).scaleb(exponent))
+        assert tasks.two_digits(x) == pytest.approx(expected * 10.0 ** exponent, rel=1e-12)
 
 
 def test_a_sparse_reward_is_scaled_by_its_returns_and_no_reward_gives_no_penalty():

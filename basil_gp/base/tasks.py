@@ -959,7 +959,7 @@ def two_digits(x: float) -> float:
 # A documented λ is measured on the env as registered. Where keyword arguments or a time
 # limit change the task's return scale by more than this factor either way (CartPole-v1's
 # sutton_barto_reward: from 500 to 1), it is scaled with the return scale; within it
-# (LunarLander-v3's wind: 1,846 to 1,8xx) it stays as documented.
+# (LunarLander-v3's wind: from 1,846 to 2,136) it stays as documented.
 RESCALE_FACTOR = 2.0
 
 
@@ -977,7 +977,7 @@ def documented_lam(spec: TaskSpec, lam: float) -> float:
         0.002
     """
     registered = get_task(spec.id)
-    if (not spec.is_custom and spec.max_episode_steps == registered.max_episode_steps):
+    if not spec.is_custom and spec.max_episode_steps == registered.max_episode_steps:
         return lam
     base = return_scale(registered)
     ratio = return_scale(spec) / base if base > 0 else 1.0
