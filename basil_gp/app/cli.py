@@ -353,13 +353,17 @@ def _setting_text(key: str, value, spec, derived: bool, default_lam: bool) -> st
         return f"{key} {value}"
     from ..base.tasks import LAM_SHARE, get_task, return_scale
 
+    def scale(task) -> str:  # a whole number from 100 up (1,846, not 1.85e+03)
+        x = return_scale(task)
+        return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+
     if derived:
-        return f"lam {value} ({LAM_SHARE * 100:g} % of the return scale {return_scale(spec):.3g})"
+        return f"lam {value} ({LAM_SHARE * 100:g} % of the return scale {scale(spec)})"
     documented = spec.profile.defaults["lam"] if spec.profile else value
     if value == documented:
         return f"lam {value}"
     return (f"lam {value} ({spec.id}'s documented {documented} scaled by the return scale, "
-            f"{return_scale(get_task(spec.id)):.3g} as registered, {return_scale(spec):.3g} here)")
+            f"{scale(get_task(spec.id))} as registered, {scale(spec)} here)")
 
 
 def _parallel_note(config) -> str | None:
