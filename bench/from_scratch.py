@@ -7,6 +7,7 @@ predicates, generations and wall time (the whole command: search, final choice a
 tests), then the median and the worst seed, and the median seed's policy.
 
     python bench/from_scratch.py                          # LunarLander-v3, seeds 0-2
+    python bench/from_scratch.py --seeds 5                # seeds 0-4 (the README)
     python bench/from_scratch.py --task my_envs:MyCar-v0 --seeds 5 -- --variables x,v
     python bench/from_scratch.py --first 3 --seeds 2       # seeds 3 and 4
 """
