@@ -212,12 +212,17 @@ class Progress:
         >>> progress(1, {"return": 40.0, "val": 41.5}, archive=[1, 2])
         >>> stream.getvalue()  # doctest: +ELLIPSIS
         'gen 1/10  best return 40.00  val 41.50  archive 2  elapsed ...s\\n'
+        >>> stream = io.StringIO()
+        >>> progress = Progress(10, "log", stream=stream, budget=2_000_000)
+        >>> progress(1, {"return": 40.0, "val": 41.5, "steps": 250_000}, archive=[1, 2])
+        >>> stream.getvalue()  # doctest: +ELLIPSIS
+        'gen 1/10  best return 40.00  val 41.50  archive 2  steps 0.25M/2M  elapsed ...s\\n'
     """
 
-    def __init__(self, total: int, mode: str, stream=sys.stderr):
-        self.total, self.mode, self.stream = total, mode, stream
+    def __init__(self, total: int, mode: str, stream=sys.stderr, budget: int = 0):
+        self.total, self.mode, self.stream, self.budget = total, mode, stream, budget
         self.start = time.perf_counter()
-        self.first: tuple[int, float] | None = None  # the first generation seen, and when
+        self.first: tuple[float, float] | None = None  # the share of the run first seen, and when
         self.last: tuple[int, str] | None = None
         self.open = False
 
@@ -225,25 +230,30 @@ class Progress:
         if self.mode == "quiet":
             return
         now = time.perf_counter()
+        steps = record.get("steps")
+        spent = f"steps {steps / 1e6:.3g}M/{self.budget / 1e6:.3g}M  " if self.budget else ""
         line = (
             f"gen {gen}/{self.total}  best return {record['return']:.2f}  "
-            f"val {record['val']:.2f}  archive {len(archive)}  "
+            f"val {record['val']:.2f}  archive {len(archive)}  {spent}"
             f"elapsed {now - self.start:.1f}s"
         )
+        done = gen / max(self.total, 1)
+        if self.budget and steps is not None:
+            done = max(done, steps / self.budget)
         if self.first is None:
-            self.first = (gen, now)
-        elif gen > self.first[0]:
-            per_gen = (now - self.first[1]) / (gen - self.first[0])
-            line += f"  eta ≤{per_gen * max(self.total - gen, 0):.0f}s"
+            self.first = (done, now)
+        elif done > self.first[0]:
+            rate = (now - self.first[1]) / (done - self.first[0])  # seconds a whole run
+            line += f"  eta ≤{rate * max(1.0 - done, 0.0):.0f}s"
         self.last = (gen, line)
         if self.mode == "bar":
-            self._bar(gen, line)
+            self._bar(done, line)
         else:
             print(line, file=self.stream, flush=True)
 
-    def _bar(self, gen: int, line: str) -> None:
+    def _bar(self, done: float, line: str) -> None:
         width = 20
-        filled = min(width, int(width * gen / max(self.total, 1)))
+        filled = min(width, int(width * done))
         print(
             f"\r[{'#' * filled}{'.' * (width - filled)}] {line}\033[K",
             end="",
@@ -298,7 +308,7 @@ def run_evolve(args: argparse.Namespace) -> int:
         if note:
             print(note, file=sys.stderr)
     work_map = _make_map(config.workers, config.dask, args.dask_timeout, args.dask_logs)
-    progress = Progress(config.generations, mode)
+    progress = Progress(config.generations, mode, budget=config.step_budget or 0)
     try:
         _warm_up(config.task(), progress)
         result = evolve(config, out, resume=bool(args.resume), progress=progress, map=work_map)
@@ -342,8 +352,9 @@ def _settings_line(config) -> str:
     native = task_kernel(spec) is not None
     where = "on its native kernel" if native else "on Gymnasium's envs (derived defaults)"
     workers = plural(config.workers, "worker")
+    budget = f" or {config.step_budget:,} steps" if config.step_budget else ""
     return (f"basil evolve: {spec.id} {where}: population {config.population}, up to "
-            f"{config.generations} generations, {workers}; {shown}")
+            f"{config.generations} generations{budget}, {workers}; {shown}")
 
 
 def _setting_text(key: str, value, spec, derived: bool, default_lam: bool) -> str:

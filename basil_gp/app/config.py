@@ -62,6 +62,7 @@ class RunConfig:
     init: list[str] = _schema("init")
     target: float | None = _schema("target")
     patience: int | None = _schema("patience")
+    step_budget: int | None = _schema("step_budget")
     validation_episodes: int | None = _schema("validation_episodes")
     confirm: int | None = _schema("confirm")
     confirm_episodes: int | None = _schema("confirm_episodes")

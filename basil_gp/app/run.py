@@ -126,6 +126,7 @@ def evolve(
         start = state["generation"] + 1
         finished = state["finished"] and (
             state.get("stopped", True) or start > config.generations
+            or _budget_spent(logbook, config)
         )
         toolbox_elapsed, toolbox_cpu = state["elapsed"], state["cpu"]
 
@@ -169,6 +170,7 @@ def evolve(
                 verbose=False,
                 target=config.target,
                 patience=patience,
+                step_budget=config.step_budget or None,
                 start_gen=start,
                 logbook=logbook,
                 on_generation=on_generation,
@@ -220,6 +222,11 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
     _, stale = algorithms.progress_so_far(logbook, toolbox.evaluator.lam)
     reached = target is not None and logbook[-1]["val"] >= target
     return bool(reached or (patience is not None and stale >= patience))
+
+
+def _budget_spent(logbook, config: RunConfig) -> bool:
+    """Whether the run has taken the steps of its budget (a larger one continues it)."""
+    return bool(config.step_budget) and algorithms.steps_so_far(logbook) >= config.step_budget
 
 
 def _improve_best(finalists: list[Policy], toolbox, config: RunConfig,

@@ -30,7 +30,7 @@ class RunDirError(BasilError):
 
 
 # Settings that may change when a run resumes: they do not change its result.
-RESUMABLE = ("generations", "workers", "dask", "checkpoint_every")
+RESUMABLE = ("generations", "step_budget", "workers", "dask", "checkpoint_every")
 
 
 def check_out_dir(out: Path) -> None:

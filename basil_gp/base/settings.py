@@ -185,6 +185,9 @@ _ALL = (
        expect="a number (inf: never stop on it)"),
     _s("patience", "int", 60, "stop after N generations without progress on validation",
        scope="run", minimum=1, per_task=True, metavar="N"),
+    _s("step_budget", "int", 0, "stop once the search has taken N steps in Gymnasium's "
+       "envs (after the generation that reaches them; the native kernels' steps are "
+       "not counted); 0: no budget", scope="run", minimum=0, per_task=True, metavar="N"),
     _s("validation_episodes", "int", 1000, "validation episodes (seeds 500,000 + i) that "
        "measure progress and choose the final policy", minimum=1, per_task=True,
        metavar="N", gymnasium_text=f"{VALIDATION_STEPS:,} steps over the time limit, "

@@ -22,6 +22,7 @@ from ..base.tasks import TaskSpec, get_task
 from ..language.policy import Policy
 from .arrays import compile_policies
 from .generic import env_copies, rollout_generic
+from .steps import count
 
 GENERIC_BATCH = 32  # environment copies stepped together
 
@@ -182,6 +183,7 @@ def record_episode(policy: Policy, spec: TaskSpec, seed: int, max_steps: int):
         rewards.append(float(reward))
         if terminated or truncated:
             break
+    count(len(actions))
     return (np.array(obs), np.array(actions, dtype=np.int64), np.array(rewards))
 
 

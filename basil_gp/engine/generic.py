@@ -23,6 +23,7 @@ import numpy as np
 from ..base.tasks import TaskSpec, get_task
 from .arrays import CompiledPolicies, PolicyBatch, extend_observations
 from .numpy_kernels import Rollout
+from .steps import count
 
 
 def rollout_generic(
@@ -152,6 +153,7 @@ def rollout_generic(
         for env in envs:
             env.close()
         raise
+    count(lengths.sum())
     result = _result(returns, lengths, n_pol, n_ep, counts, stats, details)
     return (result, checked) if scripted else result
 

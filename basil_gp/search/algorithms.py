@@ -125,6 +125,7 @@ def basil(
     iterate_every: int | None = None,
     improve_stall: int | None = None,
     restart: int | None = None,
+    step_budget: int | None = None,
 ) -> tuple[MapElites, tools.Logbook]:
     """Evolve ``population`` into the quality-diversity ``archive`` (Algorithm 1).
 
@@ -140,7 +141,8 @@ def basil(
                      validation of the 4 fittest elites);
                 Q[d(π*)] ← π*, and π* is bred from
             stop if the best elite's mean on the validation episodes reaches the
-                target, or has not improved for `patience` generations
+                target, or has not improved for `patience` generations, or (after
+                breeding P') once the run's Gymnasium steps reach `step_budget`
             restart: after every r generations without progress, P' ← N random
                 policies, and until progress the elites are the top K of P, not of Q
             P' ← copies of the elites
@@ -196,6 +198,12 @@ def basil(
             the archive, which keeps the best of all). Decided from the logbook alone,
             so a resumed run restarts where the uninterrupted one does (default:
             ``toolbox.config["restart"]`` where the toolbox has one, else off).
+        step_budget: stop after the generation that brings the steps taken in
+            Gymnasium's envs (``toolbox.steps_taken()``, the logbook's ``steps``) to this
+            many; the next population is bred first, so a resumed run with a larger
+            budget goes on as an uninterrupted one does (default: none). A budget in
+            steps rather than generations gives a run whose episodes are short the
+            generations it can afford, at the same cost, on any number of workers.
 
     Returns:
         ``(archive, logbook)``.
@@ -222,16 +230,23 @@ def basil(
     if restart is None:
         restart = settings.get("restart", 0)
     lam = float(settings["lam"])
-    clash = sorted(set(stats.fields) & set(LOG_FIELDS)) if stats else []
+    own = LOG_FIELDS + ("steps",)
+    clash = sorted(set(stats.fields) & set(own)) if stats else []
     if clash:
         raise ConfigError(
             f"statistics field(s) {', '.join(clash)} clash with the logbook's own columns "
-            f"({', '.join(LOG_FIELDS)}); register them under other names, e.g. 'avg'"
+            f"({', '.join(own)}); register them under other names, e.g. 'avg'"
         )
+    if step_budget and not callable(getattr(toolbox, "steps_taken", None)):
+        raise ConfigError("a step budget needs a toolbox with steps_taken(), the steps "
+                          "taken in Gymnasium's envs so far (make_toolbox's has it)")
     if logbook is None:
         logbook = tools.Logbook()
-        logbook.header = LOG_FIELDS + (tuple(stats.fields) if stats else ())
+        counted = ("steps",) if step_budget else ()
+        logbook.header = LOG_FIELDS + counted + (tuple(stats.fields) if stats else ())
     validated: dict = {}
+    spent = steps_so_far(logbook)  # a resumed run's steps, before this call's
+    counted_from = toolbox.steps_taken() if step_budget else 0
     best_score, stale = progress_so_far(logbook, lam)
     size = len(population)
 
@@ -281,6 +296,7 @@ def basil(
             predicates=best.complexity,
             val=val,
             **{"return": best.mean_return},
+            **({"steps": spent + toolbox.steps_taken() - counted_from} if step_budget else {}),
             **record,
         )
         if verbose:
@@ -295,7 +311,7 @@ def basil(
             population = _breed(toolbox, elites, size, cxpb, mutpb)
         if on_generation is not None:
             on_generation(gen, population, archive, logbook)
-        if done:
+        if done or (step_budget and logbook[-1]["steps"] >= step_budget):
             break
     return archive, logbook
 
@@ -341,6 +357,18 @@ def _validation_means(toolbox: BasilToolbox, policies: Sequence[Policy],
     if fresh:
         cache.update(zip((p.key() for p in fresh), map(float, toolbox.validate(fresh))))
     return [cache[p.key()] for p in policies]
+
+
+def steps_so_far(logbook) -> int:
+    """The Gymnasium steps a logbook's run has taken (0 where it counts none).
+
+    Example:
+        >>> log = tools.Logbook()
+        >>> log.record(gen=1, steps=1200); log.record(gen=2, steps=2500)
+        >>> steps_so_far(log), steps_so_far(tools.Logbook())
+        (2500, 0)
+    """
+    return int(logbook[-1].get("steps", 0)) if logbook is not None and len(logbook) else 0
 
 
 def progress_so_far(logbook, lam: float) -> tuple[float, int]:

@@ -15,6 +15,7 @@ from ..base.errors import ConfigError
 from ..base.settings import TOOLBOX_SETTINGS, validate
 from ..base.tasks import TaskProfile, TaskSpec, check_policy_fits, get_task, threshold_sets
 from ..engine.rollouts import task_kernel
+from ..engine.steps import CountingMap
 from ..language.policy import Policy
 from ..language.syntax import parse
 from .archive import MapElites
@@ -131,8 +132,9 @@ def make_toolbox(
     on fixed search episodes), ``evaluate_population`` (the whole population in one
     batched call, on generation ``g``'s fresh episodes), ``validate``, ``mate``,
     ``mutate``, ``select``, ``select_elites``, ``improve`` (advantage-guided edits of one
-    policy), ``iterate`` (a round of policy iteration on action values), ``map`` and
-    ``archive`` (a new :class:`MapElites` for the task). Also set:
+    policy), ``iterate`` (a round of policy iteration on action values), ``map`` (the
+    given ``map``, counting the steps taken in Gymnasium's envs), ``steps_taken`` (that
+    count so far) and ``archive`` (a new :class:`MapElites` for the task). Also set:
     ``rng`` (the one ``random.Random`` every operator draws from), ``space``, ``spec``,
     ``profile`` (the task's :class:`~basil_gp.base.tasks.TaskProfile`), ``config`` and
     ``target``.
@@ -223,7 +225,9 @@ def make_toolbox(
     tb.profile = profile
     tb.config = {**cfg, "thresholds": None, "seed": seed}
     tb.target = cfg["target"] if cfg["target"] is not None else spec.max_return
-    tb.register("map", map if map is not None else builtins.map)
+    counting = CountingMap(map if map is not None else builtins.map)
+    tb.register("map", counting)
+    tb.register("steps_taken", counting.taken)
     tb.register("individual", random_policy, rng, space)
     tb.register("population", tools.initRepeat, list, tb.individual)
     tb.register(
