@@ -334,3 +334,72 @@ def test_restart_breeds_a_random_population_from_its_own_elites():
     again, log_again, _ = run()
     assert [e.key() for e in again] == [e.key() for e in archive]
     assert log_again.select("val") == log.select("val")
+
+
+# -- a budget in Gymnasium steps -----------------------------------------------------------
+
+
+def test_the_steps_counted_are_those_the_episodes_took():
+    tb = bg.make_toolbox("CartPole-v1", seed=0, backend="gymnasium", episodes=3)
+    pop = [bg.parse("if s[2] > 0 then 1 else 0"), bg.parse("if s[3] > 0 then 1 else 0")]
+    tb.evaluate_population(pop, 1)
+    lengths = bg.evaluate(pop, "CartPole-v1", seeds=search_seeds(0, 1, 3), details=True).lengths
+    assert tb.steps_taken() == lengths.sum() > 0
+    native = bg.make_toolbox("CartPole-v1", seed=0, episodes=3)
+    native.evaluate_population(pop, 1)
+    assert native.steps_taken() == 0  # the native kernels' steps are not Gymnasium's
+
+
+def test_a_branched_round_counts_its_replays_too():
+    tb = bg.make_toolbox("CartPole-v1", seed=0, backend="gymnasium", episodes=2,
+                         branch_points=3)
+    policy = bg.parse("if s[2] > 0 then 1 else 0")
+    tb.iterate(policy, 1)
+    episodes = bg.evaluate([policy], "CartPole-v1", episodes=2, details=True).lengths.sum()
+    assert tb.steps_taken() > 2 * episodes  # recorded episodes, replayed prefixes, branches
+
+
+def test_a_step_budget_stops_after_the_generation_that_reaches_it():
+    def run(budget, ngen=8):
+        tb = bg.make_toolbox("CartPole-v1", seed=1, backend="gymnasium", episodes=2,
+                             validation_episodes=10)
+        return bg.algorithms.basil(tb.population(n=10), tb, ngen=ngen, cxpb=0.5, mutpb=0.9,
+                                   verbose=False, target=float("inf"), step_budget=budget)
+
+    archive, log = run(10**9)
+    steps = log.select("steps")
+    assert len(log) == 8 and steps == sorted(steps) and steps[0] > 0
+    budget = (steps[2] + steps[3]) // 2
+    cut_archive, cut = run(budget)
+    assert cut.select("steps") == steps[:4]  # the fourth generation spends it
+    assert list(cut) == list(log)[:4]
+    _, plain = small_run(0, ngen=2)
+    assert "steps" not in plain.header and "steps" not in plain[0]
+
+
+def test_a_step_budget_needs_a_toolbox_that_counts_steps():
+    tb = bg.make_toolbox("CartPole-v1", seed=0)
+    del tb.steps_taken
+    with pytest.raises(ConfigError, match="steps_taken"):
+        bg.algorithms.basil(tb.population(n=4), tb, 0.5, 0.9, ngen=1, step_budget=10,
+                            verbose=False)
+
+
+def test_a_run_resumed_with_a_larger_step_budget_goes_on_as_an_uninterrupted_one(tmp_path):
+    from basil_gp.app.config import RunConfig
+    from basil_gp.app.run import evolve
+
+    def config(budget):  # keyword arguments: Gymnasium's envs, where steps are counted
+        return RunConfig(env="CartPole-v1", env_kwargs={"sutton_barto_reward": False},
+                         seed=0, population=8, generations=20, step_budget=budget,
+                         episodes=2, validation_episodes=5, test_episodes=5, target=1e9,
+                         iterate_every=0, checkpoint_every=1, workers=1)
+
+    first = evolve(config(4_000), tmp_path / "cut")
+    again = evolve(config(4_000), tmp_path / "cut", resume=True)  # spent: nothing more
+    assert list(again.logbook) == list(first.logbook)
+    resumed = evolve(config(9_000), tmp_path / "cut", resume=True)
+    full = evolve(config(9_000), tmp_path / "full")
+    assert len(full.logbook) > len(first.logbook) and full.logbook[-1]["steps"] >= 9_000
+    assert list(resumed.logbook) == list(full.logbook)
+    assert resumed.archive == full.archive and str(resumed.best) == str(full.best)

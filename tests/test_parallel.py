@@ -137,6 +137,20 @@ def test_process_pool_gives_the_same_archive(reference):
         assert pool(abs, iter([-1, 2, -3])) == [1, 2, 3]  # any iterable, results in order
 
 
+def test_the_steps_counted_are_the_same_on_any_number_of_workers():
+    def steps(map):
+        tb = bg.make_toolbox(TASK, seed=SEED, map=map, backend="gymnasium", episodes=2,
+                             chunk_size=3, jobs=4, validation_episodes=10, iterate_every=1,
+                             branch_points=4)
+        _, log = bg.algorithms.basil(tb.population(n=8), tb, ngen=2, cxpb=0.5, mutpb=0.5,
+                                     verbose=False, target=float("inf"), step_budget=10**9)
+        return log.select("steps")
+
+    alone = steps(None)
+    with ProcessPoolMap(2) as pool:
+        assert steps(pool) == alone and alone[0] > 0
+
+
 def test_process_pool_dead_worker_is_a_worker_error():
     with ProcessPoolMap(2) as pool:
         with pytest.raises(WorkerError, match="died.*resumed from its last checkpoint"):

@@ -441,9 +441,13 @@ def get_task(
 # branching at 24 points of each episode, spread over it. Policy iteration is what
 # climbs there, so the population is small: on LunarLander-v3 a population of 60 spent
 # two thirds of each generation on the genetic algorithm and its best policy reached 58
-# in 35 generations; with 30, 166 in 18 (bench/RESULTS.md).
+# in 35 generations; with 30, 166 in 18 (bench/RESULTS.md). A run ends on a budget of
+# steps rather than of generations: a seed whose episodes crash early gets the
+# generations it can afford (LunarLander-v3 from scratch: 30 generations take seed 0
+# 20.9 M steps, 592 s on two cores, and seed 4 9 M steps, 235 s), and 15 M steps keep a
+# run within ten minutes on a slower day of the same machine (28 k steps/s).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
-    population=30, generations=20, test_elites=0, iterate_every=1, branch_points=24,
+    population=30, step_budget=15_000_000, test_elites=0, iterate_every=1, branch_points=24,
     # no threshold tuning: a round races 20 moves a predicate for about 300 episodes
     # each (LunarLander-v3's 30 predicates: 600 moves, some 180,000 episodes a round)
     tune=0,
