@@ -138,9 +138,19 @@ def summary_lines(result: RunResult) -> list[str]:
         f"test return   {result.test_mean:.2f} ± {result.test_std:.2f} over "
         f"{len(result.test_returns)} held-out episodes (seeds 1000000+)"
         + (f"; solved (threshold {spec.reward_threshold:g})" if solved else ""),
-        f"search        {result.generations} generations in {result.wall_time:.1f} s",
+        f"search        {plural(result.generations, 'generation')}{_steps_words(result)} "
+        f"in {result.wall_time:.1f} s",
         f"written to    {result.out}/",
     ]
+
+
+def _steps_words(result: RunResult) -> str:
+    """``, 15.4 M steps`` where the run counted the steps it took in Gymnasium's envs
+    (a run on a step budget), else nothing."""
+    from ..search.algorithms import steps_so_far
+
+    steps = steps_so_far(result.logbook)
+    return f", {steps / 1e6:.3g} M steps" if steps else ""
 
 
 def _edits_line(edits: list[dict]) -> str:
@@ -213,7 +223,7 @@ def report_markdown(result: RunResult) -> str:
 | held-out test return | {result.test_mean:.2f} ± {result.test_std:.2f} ({n_test} episodes) |
 | validation return | {getattr(best, "validation", float("nan")):.2f} |
 | rules / predicates | {best.n_rules} / {best.complexity} |
-| generations | {result.generations} |
+| generations | {result.generations}{_steps_words(result)} |
 | advantage-guided edits | {_edits_line(result.edits)} |
 | threshold tuning | {_edits_line(result.tuning)} |
 | search wall time | {result.wall_time:.1f} s |

@@ -401,6 +401,8 @@ def format_value(value: Any) -> str:
     Example:
         >>> format_value(1.0), format_value(0.25), format_value(None), format_value(1000)
         ('1', '0.25', 'none', '1000')
+        >>> format_value(15_000_000)  # a whole number past 10,000 in groups of three
+        '15,000,000'
     """
     if value is None:
         return "none"
@@ -410,6 +412,8 @@ def format_value(value: Any) -> str:
         return f"{value:g}"
     if isinstance(value, (list, tuple)):
         return ", ".join(format_value(v) for v in value)
+    if isinstance(value, int) and abs(value) >= 10_000:
+        return f"{value:,}"
     return str(value)
 
 
