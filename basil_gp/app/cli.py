@@ -231,7 +231,9 @@ class Progress:
             return
         now = time.perf_counter()
         steps = record.get("steps")
-        spent = f"steps {steps / 1e6:.3g}M/{self.budget / 1e6:.3g}M  " if self.budget else ""
+        spent = ""
+        if self.budget and steps is not None:
+            spent = f"steps {steps / 1e6:.3g}M/{self.budget / 1e6:.3g}M  "
         line = (
             f"gen {gen}/{self.total}  best return {record['return']:.2f}  "
             f"val {record['val']:.2f}  archive {len(archive)}  {spent}"

@@ -226,7 +226,8 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
 
 def _budget_spent(logbook, config: RunConfig) -> bool:
     """Whether the run has taken the steps of its budget (a larger one continues it)."""
-    return bool(config.step_budget) and algorithms.steps_so_far(logbook) >= config.step_budget
+    budget = config.step_budget
+    return budget is not None and budget > 0 and algorithms.steps_so_far(logbook) >= budget
 
 
 def _improve_best(finalists: list[Policy], toolbox, config: RunConfig,

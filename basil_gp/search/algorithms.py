@@ -237,7 +237,8 @@ def basil(
             f"statistics field(s) {', '.join(clash)} clash with the logbook's own columns "
             f"({', '.join(own)}); register them under other names, e.g. 'avg'"
         )
-    if step_budget and not callable(getattr(toolbox, "steps_taken", None)):
+    steps_taken = getattr(toolbox, "steps_taken", None)
+    if step_budget and not callable(steps_taken):
         raise ConfigError("a step budget needs a toolbox with steps_taken(), the steps "
                           "taken in Gymnasium's envs so far (make_toolbox's has it)")
     if logbook is None:
@@ -246,7 +247,7 @@ def basil(
         logbook.header = LOG_FIELDS + counted + (tuple(stats.fields) if stats else ())
     validated: dict = {}
     spent = steps_so_far(logbook)  # a resumed run's steps, before this call's
-    counted_from = toolbox.steps_taken() if step_budget else 0
+    counted_from = steps_taken() if step_budget and steps_taken else 0
     best_score, stale = progress_so_far(logbook, lam)
     size = len(population)
 
@@ -296,7 +297,8 @@ def basil(
             predicates=best.complexity,
             val=val,
             **{"return": best.mean_return},
-            **({"steps": spent + toolbox.steps_taken() - counted_from} if step_budget else {}),
+            **({"steps": spent + steps_taken() - counted_from}
+               if step_budget and steps_taken else {}),
             **record,
         )
         if verbose:
