@@ -366,11 +366,11 @@ def test_a_step_budget_stops_after_the_generation_that_reaches_it():
         return bg.algorithms.basil(tb.population(n=10), tb, ngen=ngen, cxpb=0.5, mutpb=0.9,
                                    verbose=False, target=float("inf"), step_budget=budget)
 
-    archive, log = run(10**9)
+    _, log = run(10**9)
     steps = log.select("steps")
     assert len(log) == 8 and steps == sorted(steps) and steps[0] > 0
     budget = (steps[2] + steps[3]) // 2
-    cut_archive, cut = run(budget)
+    _, cut = run(budget)
     assert cut.select("steps") == steps[:4]  # the fourth generation spends it
     assert list(cut) == list(log)[:4]
     _, plain = small_run(0, ngen=2)
