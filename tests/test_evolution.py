@@ -359,6 +359,22 @@ def test_a_branched_round_counts_its_replays_too():
     assert tb.steps_taken() > 2 * episodes  # recorded episodes, replayed prefixes, branches
 
 
+def test_branching_counts_its_recorded_episodes_replays_and_branches():
+    from basil_gp.engine import branch_values
+    from basil_gp.engine.steps import CountingMap
+
+    policy = bg.parse("if s[2] > 0 then 1 else 0")
+    counting = CountingMap()
+    b = branch_values(policy, "CartPole-v1", [0, 1], max_points=3, backend="gymnasium",
+                      map=counting)
+    # CartPole scores 1 a step, so a branch's return is its length, its replayed prefix
+    # included; the policy's own action is not run again (its value is the recorded one)
+    own = np.array([policy.act(o) for o in b.obs])
+    branched = b.returns[np.arange(len(own)), 1 - own].sum()
+    recorded = bg.evaluate([policy], "CartPole-v1", seeds=[0, 1]).sum()
+    assert counting.steps == recorded + branched
+
+
 def test_a_step_budget_stops_after_the_generation_that_reaches_it():
     def run(budget, ngen=8):
         tb = bg.make_toolbox("CartPole-v1", seed=1, backend="gymnasium", episodes=2,

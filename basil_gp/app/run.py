@@ -126,7 +126,7 @@ def evolve(
         start = state["generation"] + 1
         finished = state["finished"] and (
             state.get("stopped", True) or start > config.generations
-            or _budget_spent(logbook, config)
+            or algorithms.budget_spent(logbook, config.step_budget)
         )
         toolbox_elapsed, toolbox_cpu = state["elapsed"], state["cpu"]
 
@@ -222,12 +222,6 @@ def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:
     _, stale = algorithms.progress_so_far(logbook, toolbox.evaluator.lam)
     reached = target is not None and logbook[-1]["val"] >= target
     return bool(reached or (patience is not None and stale >= patience))
-
-
-def _budget_spent(logbook, config: RunConfig) -> bool:
-    """Whether the run has taken the steps of its budget (a larger one continues it)."""
-    budget = config.step_budget
-    return budget is not None and budget > 0 and algorithms.steps_so_far(logbook) >= budget
 
 
 def _improve_best(finalists: list[Policy], toolbox, config: RunConfig,

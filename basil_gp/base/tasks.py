@@ -444,8 +444,10 @@ def get_task(
 # in 35 generations; with 30, 166 in 18 (bench/RESULTS.md). A run ends on a budget of
 # steps rather than of generations: a seed whose episodes crash early gets the
 # generations it can afford (LunarLander-v3 from scratch: 30 generations take seed 0
-# 20.9 M steps, 592 s on two cores, and seed 4 9 M steps, 235 s), and 15 M steps keep a
-# run within ten minutes on a slower day of the same machine (28 k steps/s).
+# 20.9 M steps, 592 s on two cores, and seed 4 9 M steps, 235 s). 15 M steps were meant
+# to keep a run within ten minutes at the 28 k steps/s of a slower day; seeds 0-4 then
+# take 21 to 43 generations and 449 to 689 s (seeds 1 and 3 past ten minutes: steps are
+# not an even measure of time) and reach 89.16 to 151.14 (bench/results/NOTES.md).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     population=30, step_budget=15_000_000, test_elites=0, iterate_every=1, branch_points=24,
     # no threshold tuning: a round races 20 moves a predicate for about 300 episodes

@@ -53,6 +53,9 @@ class BasilToolbox(Protocol):
             its own arguments leave them unset, ``improve_every``, ``iterate_every``,
             ``improve_stall``, ``stall_rounds`` and ``restart``.
 
+    A run on a step budget also calls ``steps_taken()``, the steps taken in Gymnasium's
+    envs so far (make_toolbox's toolbox counts them through its ``map``).
+
     Example:
         >>> from basil_gp import make_toolbox
         >>> isinstance(make_toolbox("CartPole-v1"), BasilToolbox)
@@ -237,17 +240,17 @@ def basil(
             f"statistics field(s) {', '.join(clash)} clash with the logbook's own columns "
             f"({', '.join(own)}); register them under other names, e.g. 'avg'"
         )
-    steps_taken = getattr(toolbox, "steps_taken", None)
+    steps_taken = getattr(toolbox, "steps_taken", None) if step_budget else None
     if step_budget and not callable(steps_taken):
         raise ConfigError("a step budget needs a toolbox with steps_taken(), the steps "
                           "taken in Gymnasium's envs so far (make_toolbox's has it)")
     if logbook is None:
         logbook = tools.Logbook()
-        counted = ("steps",) if step_budget else ()
+        counted = ("steps",) if steps_taken else ()
         logbook.header = LOG_FIELDS + counted + (tuple(stats.fields) if stats else ())
     validated: dict = {}
     spent = steps_so_far(logbook)  # a resumed run's steps, before this call's
-    counted_from = steps_taken() if step_budget and steps_taken else 0
+    counted_from = steps_taken() if steps_taken else 0
     best_score, stale = progress_so_far(logbook, lam)
     size = len(population)
 
@@ -297,8 +300,7 @@ def basil(
             predicates=best.complexity,
             val=val,
             **{"return": best.mean_return},
-            **({"steps": spent + steps_taken() - counted_from}
-               if step_budget and steps_taken else {}),
+            **({"steps": spent + steps_taken() - counted_from} if steps_taken else {}),
             **record,
         )
         if verbose:
@@ -313,7 +315,7 @@ def basil(
             population = _breed(toolbox, elites, size, cxpb, mutpb)
         if on_generation is not None:
             on_generation(gen, population, archive, logbook)
-        if done or (step_budget and logbook[-1]["steps"] >= step_budget):
+        if done or budget_spent(logbook, step_budget):
             break
     return archive, logbook
 
@@ -371,6 +373,19 @@ def steps_so_far(logbook) -> int:
         (2500, 0)
     """
     return int(logbook[-1].get("steps", 0)) if logbook is not None and len(logbook) else 0
+
+
+def budget_spent(logbook, step_budget: int | None) -> bool:
+    """Whether a logbook's run has taken the steps of ``step_budget`` (``None`` or 0:
+    no budget, never spent).
+
+    Example:
+        >>> log = tools.Logbook()
+        >>> log.record(gen=1, steps=1200)
+        >>> budget_spent(log, 1000), budget_spent(log, 5000), budget_spent(log, None)
+        (True, False, False)
+    """
+    return step_budget is not None and step_budget > 0 and steps_so_far(logbook) >= step_budget
 
 
 def progress_so_far(logbook, lam: float) -> tuple[float, int]:
