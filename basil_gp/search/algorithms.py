@@ -141,8 +141,9 @@ def basil(
             elites ← the top K of Q (toolbox.select_elites: behavioural twins once)
             every k generations, or after every s generations without progress:
                 π* ← toolbox.improve (best elite) / toolbox.iterate (the best by
-                     validation of the 4 fittest elites);
+                     validation of the 4 fittest elites and the champion);
                 Q[d(π*)] ← π*, and π* is bred from
+            if the best elite's validation score is the best yet, it is Q's champion
             stop if the best elite's mean on the validation episodes reaches the
                 target, or has not improved for `patience` generations, or (after
                 breeding P') once the run's Gymnasium steps reach `step_budget`
@@ -160,6 +161,9 @@ def basil(
     Elites carried into the next generation are evaluated again on fresh episodes, and
     their new episodes are added to their old ones, so noise does not crown a lucky
     policy. Validation episodes (500,000 + i) are disjoint from the search episodes.
+    The archive's :attr:`~basil_gp.search.archive.MapElites.champion`, the best elite
+    by validation score of any generation, stays a candidate of
+    :func:`select_finalists` after a policy lucky on its search episodes takes its cell.
 
     Args:
         population: the initial policies (e.g. ``toolbox.population(n=200)``).
@@ -186,7 +190,7 @@ def basil(
         iterate_every: every this many generations, ``toolbox.iterate(start, gen)`` (a
             round of policy iteration on action values, :func:`basil_gp.search.surrogate.iterate`)
             may return a better policy, which joins the archive; ``start`` is the best
-            by validation of the ``ITERATE_FROM`` fittest elites (default:
+            by validation of the ``ITERATE_FROM`` fittest elites and the champion (default:
             ``toolbox.config["iterate_every"]`` where the toolbox has one, else off).
         improve_stall: after every this many generations in a row without a better
             validation score, ``toolbox.improve(best, gen, rounds=r)`` (``r``:
@@ -266,7 +270,7 @@ def basil(
         if improve_stall and stale and stale % improve_stall == 0:
             better = toolbox.improve(better or leader, gen, rounds=stall_rounds) or better
         if iterate_every and gen % iterate_every == 0:
-            start = better or _best_validated(toolbox, archive.top(ITERATE_FROM), lam,
+            start = better or _best_validated(toolbox, _iterate_from(archive), lam,
                                               validated)
             better = toolbox.iterate(start, gen) or better
         if better is not None:
@@ -281,6 +285,8 @@ def basil(
         score = val - lam * best.complexity
         if score > best_score:
             best_score, stale = score, 0
+            archive.champion = toolbox.clone(best)
+            archive.champion.validation = val
         else:
             stale += 1
         if restart and stale > restart:  # a restarted search breeds from its own best
@@ -341,6 +347,16 @@ def population_elites(population, k: int) -> list:
     """The ``k`` fittest of an evaluated population, behavioural twins counted once (as
     :func:`~basil_gp.search.toolbox.select_elites` counts them in an archive)."""
     return distinct_fittest(sorted(population, key=lambda p: -p.fitness.values[0]), k)
+
+
+def _iterate_from(archive: MapElites) -> list[Policy]:
+    """The candidates a round of policy iteration starts from: the ``ITERATE_FROM``
+    fittest elites, then the champion where it is none of them."""
+    candidates = archive.top(ITERATE_FROM)
+    champion = archive.champion
+    if champion is not None and all(champion != c for c in candidates):
+        candidates.append(champion)
+    return candidates
 
 
 def _best_validated(toolbox: BasilToolbox, candidates: Sequence[Policy], lam: float,
@@ -424,10 +440,10 @@ def select_finalists(
     archive: MapElites, toolbox: BasilToolbox, n: int, k: int = 10,
     episodes: int | None = None,
 ) -> list[Policy]:
-    """The ``n`` best of the ``k`` fittest elites on validation episodes (validation
-    mean − λ · predicates), best first, each different from the others once simplified
-    (fewer where the elites hold fewer); :func:`select_final` is the first. Each is a
-    clone with a ``validation`` attribute.
+    """The ``n`` best of the ``k`` fittest elites and the archive's champion on
+    validation episodes (validation mean − λ · predicates), best first, each different
+    from the others once simplified (fewer where the elites hold fewer);
+    :func:`select_final` is the first. Each is a clone with a ``validation`` attribute.
 
     Where the task has a best possible return (CartPole-v1: 500), each elite's score is
     bounded by it, and the elites are validated one by one, highest bound first, until
@@ -451,6 +467,10 @@ def select_finalists(
     spec = getattr(toolbox, "spec", None)
     candidates = archive.top(k)
     keys = [simplify(c, spec).key() for c in candidates]
+    champion = archive.champion
+    if champion is not None and simplify(champion, spec).key() not in keys:
+        candidates.append(champion)  # last: an elite wins a tie
+        keys.append(simplify(champion, spec).key())
     lam = float(toolbox.config["lam"])
     best_return = getattr(spec, "max_return", None)
     means: dict[int, float] = {}
