@@ -10,6 +10,7 @@ tests), then the median and the worst seed, and the median seed's policy.
     python bench/from_scratch.py --seeds 5                # seeds 0-4 (the README)
     python bench/from_scratch.py --task my_envs:MyCar-v0 --seeds 5 -- --variables x,v
     python bench/from_scratch.py --first 3 --seeds 2       # seeds 3 and 4
+    python bench/from_scratch.py --keep runs               # runs/seed0 ... kept
 """
 
 from __future__ import annotations
@@ -55,14 +56,18 @@ def main(argv=None) -> int:
     parser.add_argument("--task", default="LunarLander-v3")
     parser.add_argument("--seeds", type=int, default=3, help="how many seeds (3)")
     parser.add_argument("--first", type=int, default=0, help="the first seed (0)")
+    parser.add_argument("--keep", type=Path, default=None,
+                        help="keep each seed's run directory (logbook, archive, report) "
+                             "under this folder, not in a temporary one")
     parser.add_argument("extra", nargs="*", help="more flags for basil evolve, after --")
     args = parser.parse_args(argv)
     print(f"command: {machine.command()}")
     print(f"machine: {machine.describe()}")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        runs = args.keep or Path(tmp)
         for seed in range(args.first, args.first + args.seeds):
-            row = run(args.task, seed, args.extra, Path(tmp) / f"seed{seed}")
+            row = run(args.task, seed, args.extra, runs / f"seed{seed}")
             if not rows:
                 print(row["settings"])
                 print("| seed | held-out test (1,000 episodes) | rules | predicates "
