@@ -141,7 +141,7 @@ def basil(
             elites ← the top K of Q (toolbox.select_elites: behavioural twins once)
             every k generations, or after every s generations without progress:
                 π* ← toolbox.improve (best elite) / toolbox.iterate (the best by
-                     validation of the 4 fittest elites and the champion);
+                     validation of the 4 fittest elites);
                 Q[d(π*)] ← π*, and π* is bred from
             if the best elite's validation score is the best yet, it is Q's champion
             stop if the best elite's mean on the validation episodes reaches the
@@ -190,7 +190,7 @@ def basil(
         iterate_every: every this many generations, ``toolbox.iterate(start, gen)`` (a
             round of policy iteration on action values, :func:`basil_gp.search.surrogate.iterate`)
             may return a better policy, which joins the archive; ``start`` is the best
-            by validation of the ``ITERATE_FROM`` fittest elites and the champion (default:
+            by validation of the ``ITERATE_FROM`` fittest elites (default:
             ``toolbox.config["iterate_every"]`` where the toolbox has one, else off).
         improve_stall: after every this many generations in a row without a better
             validation score, ``toolbox.improve(best, gen, rounds=r)`` (``r``:
@@ -270,7 +270,7 @@ def basil(
         if improve_stall and stale and stale % improve_stall == 0:
             better = toolbox.improve(better or leader, gen, rounds=stall_rounds) or better
         if iterate_every and gen % iterate_every == 0:
-            start = better or _best_validated(toolbox, _iterate_from(archive), lam,
+            start = better or _best_validated(toolbox, archive.top(ITERATE_FROM), lam,
                                               validated)
             better = toolbox.iterate(start, gen) or better
         if better is not None:
@@ -347,16 +347,6 @@ def population_elites(population, k: int) -> list:
     """The ``k`` fittest of an evaluated population, behavioural twins counted once (as
     :func:`~basil_gp.search.toolbox.select_elites` counts them in an archive)."""
     return distinct_fittest(sorted(population, key=lambda p: -p.fitness.values[0]), k)
-
-
-def _iterate_from(archive: MapElites) -> list[Policy]:
-    """The candidates a round of policy iteration starts from: the ``ITERATE_FROM``
-    fittest elites, then the champion where it is none of them."""
-    candidates = archive.top(ITERATE_FROM)
-    champion = archive.champion
-    if champion is not None and all(champion != c for c in candidates):
-        candidates.append(champion)
-    return candidates
 
 
 def _best_validated(toolbox: BasilToolbox, candidates: Sequence[Policy], lam: float,
