@@ -500,8 +500,7 @@ class MapElites:
         return {
             **self.grid(),
             "elites": [_entry(elite) for _, elite in self.items()],
-            **({"champion": {**_entry(champion), "validation": float(champion.validation)}}
-               if champion is not None else {}),
+            **({"champion": _entry(champion)} if champion is not None else {}),
         }
 
     def grid(self) -> dict:
@@ -538,7 +537,6 @@ class MapElites:
             archive._put(_from_entry(entry))
         if "champion" in data:
             archive.champion = _from_entry(data["champion"])
-            archive.champion.validation = float(data["champion"]["validation"])
         return archive
 
     @classmethod
@@ -584,6 +582,7 @@ def _entry(elite: Policy) -> dict:
         "complexity": elite.complexity,
         "descriptor": list(getattr(elite, "descriptor", ())),
         **({"test": elite.test} if getattr(elite, "test", None) else {}),
+        **({"validation": float(elite.validation)} if hasattr(elite, "validation") else {}),
     }
 
 
@@ -601,13 +600,16 @@ def _from_entry(entry: dict) -> Policy:
     elite.descriptor = tuple(entry.get("descriptor", ()))
     if "test" in entry:
         elite.test = entry["test"]
+    if "validation" in entry:
+        elite.validation = float(entry["validation"])
     return elite
 
 
 def _same_champion(a: Policy | None, b: Policy | None) -> bool:
     if a is None or b is None:
         return a is b
-    return a == b and a.fitness.values == b.fitness.values and a.validation == b.validation
+    return (a == b and a.fitness.values == b.fitness.values
+            and getattr(a, "validation", None) == getattr(b, "validation", None))
 
 
 def _episodes(policy: Policy) -> int:
