@@ -274,25 +274,6 @@ def test_pickle_and_json_round_trip(archive, tmp_path):
     assert older.dims == archive.dims and older.qd_score_offset == 5.0
 
 
-def test_the_champion_round_trips_and_counts_in_equality(archive, tmp_path):
-    archive.add_single(evaluated("if s[0] > 0.5 then 1 else 0", 4.0))
-    champion = evaluated("if s[0] > 1.5 then 1 elif s[1] < 0 then 0 else 1", 2.0)
-    champion.cell, champion.validation = (1, 1), 3.25  # no cell's elite
-    archive.champion = champion
-    path = tmp_path / "archive.json"
-    archive.save(path)
-    loaded = MapElites.load(path, descriptor=StructureDescriptor())
-    assert loaded == archive and len(loaded) == 1
-    assert str(loaded.champion) == str(champion) and loaded.champion.validation == 3.25
-    assert pickle.loads(pickle.dumps(archive)) == archive
-    loaded.champion.validation = 3.0
-    assert loaded != archive
-    loaded.champion = None
-    assert loaded != archive and "champion" not in loaded.to_dict()
-    archive.clear()
-    assert archive.champion is None
-
-
 def test_heatmap_draws_into_a_given_axes(archive, tmp_path):
     from matplotlib.figure import Figure
 

@@ -103,10 +103,7 @@ def test_evolve_writes_every_artefact_and_show_reads_them(tmp_path):
         archive["elites"][0])
     assert (out_dir / "logbook.csv").read_text().splitlines()[0].startswith("gen,nevals")
     shown = basil("show", out_dir, "--top", "3")
-    lines = shown.stdout.splitlines()
-    assert shown.returncode == 0 and len(lines) == 6  # header, 3 elites, the champion
-    assert lines[4].startswith("champion: the best validation score of any generation")
-    assert lines[5].endswith(" ".join(archive["champion"]["text"].split()))
+    assert shown.returncode == 0 and len(shown.stdout.splitlines()) == 4
     again = basil("evolve", "CartPole-v1", "--seed", "2", "--out", out_dir, *FAST)
     assert again.returncode == 2 and "already holds a CartPole-v1 run" in again.stderr
 

@@ -292,28 +292,6 @@ def test_the_finalists_bounded_by_the_best_return_are_those_of_validating_every_
     assert bounded[0].validation == 500.0
 
 
-def test_the_champion_is_the_run_s_best_by_validation_score_and_a_finalist():
-    tb = bg.make_toolbox("CartPole-v1", seed=3, validation_episodes=20)
-    archive, log = bg.algorithms.basil(tb.population(n=20), tb, cxpb=0.5, mutpb=0.9,
-                                       ngen=5, n_elites=5, verbose=False,
-                                       target=float("inf"))
-    lam = tb.config["lam"]
-    champion = archive.champion
-    scores = [r["val"] - lam * r["predicates"] for r in log]
-    assert champion.validation - lam * champion.complexity == max(scores)
-    assert champion.validation == float(tb.validate([champion])[0])
-    # Its cell taken by a policy lucky on its search episodes, it is still chosen.
-    tb2, _, weak = _cartpole_archive(["if s[0] > 9 then 1 else 0"])
-    weak.best_elite.fitness.values = (1e6,)  # lucky
-    good = bg.parse("if s[3] > 0 then 1 else 0")
-    tb2.evaluate_population([good], 1)
-    weak.champion, good.validation = good, float(tb2.validate([good])[0])
-    final = bg.algorithms.select_final(weak, tb2)
-    assert final == good and final.validation == good.validation and good not in weak
-    weak.champion = bg.simplify(weak.best_elite, "CartPole-v1")  # a twin: counted once
-    assert len(bg.algorithms.select_finalists(weak, tb2, 2)) == 1
-
-
 def test_prune_drops_only_what_validation_does_not_need():
     from basil_gp.search.pruning import prune
 

@@ -139,13 +139,10 @@ def policy_from_data(data: Any) -> Policy:
 
 
 def archive_to_data(archive) -> dict:
-    """The archive's grid (as in ``archive.json``), its elites and champion in full and
-    its RNG state."""
-    champion = archive.champion
+    """The archive's grid (as in ``archive.json``), its elites in full and its RNG state."""
     return {
         **archive.grid(),
         "elites": [policy_to_data(elite) for _, elite in archive.items()],
-        **({"champion": policy_to_data(champion)} if champion is not None else {}),
         "rng": rng_to_data(archive._rng),
     }
 
@@ -168,11 +165,6 @@ def archive_from_data(data: Any, empty: MapElites) -> MapElites:
         ):
             raise CheckpointError(f"cell {list(elite.cell)} is outside the archive's grid")
         empty._put(elite)
-    if "champion" in data:
-        champion = policy_from_data(data["champion"])
-        if not champion.fitness.valid or "validation" not in champion.__dict__:
-            raise CheckpointError("the archive's champion needs its fitness and validation")
-        empty.champion = champion
     empty._rng.setstate(rng_from_data(data.get("rng")))
     return empty
 
@@ -265,8 +257,6 @@ class Frozen:
         self.population = [(p, _capture(p)) for p in population]
         self.grid = archive.grid()
         self.elites = [(cell, elite, _capture(elite)) for cell, elite in archive.items()]
-        champion = archive.champion  # replaced, never changed in place
-        self.champion = None if champion is None else (champion, _capture(champion))
         self.archive_rng = archive._rng.getstate()
         self.header = list(logbook.header or ())
         self.records = list(logbook)
@@ -280,7 +270,6 @@ class Frozen:
             "archive": {
                 **self.grid,
                 "elites": [_policy_data(elite, held) for _, elite, held in self.elites],
-                **({"champion": _policy_data(*self.champion)} if self.champion else {}),
                 "rng": _state_to_data(self.archive_rng),
             },
             "logbook": {"header": self.header, "records": [_plain(dict(r)) for r in self.records]},

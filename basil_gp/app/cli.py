@@ -505,8 +505,7 @@ def _quiet_dask_logs() -> None:
 
 @command("show")
 def run_show(args: argparse.Namespace) -> int:
-    """``basil show DIR [--top N]``: a run's archive as a table, best first, then its
-    champion.
+    """``basil show DIR [--top N]``: a run's archive as a table, best first.
 
     Example:
         >>> import tempfile
@@ -530,11 +529,6 @@ def run_show(args: argparse.Namespace) -> int:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
         rows = sorted((_show_row(e) for e in data["elites"]), key=lambda row: -row[0])
-        champion = data.get("champion")
-        if champion is not None:
-            champion_line = (f"champion: the best validation score of any generation "
-                             f"(validation {float(champion['validation']):.2f})\n"
-                             f"{_show_row(champion)[1]}")
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise UsageError(f"{path} is not a basil-gp archive: {type(exc).__name__}: {exc}") from None
     if args.top is not None:
@@ -542,8 +536,6 @@ def run_show(args: argparse.Namespace) -> int:
     print(f"{'cell':<10} {'rules':>5} {'preds':>5} {'fitness':>10} {'test':>10}  policy")
     for row in rows:
         print(row[1])
-    if champion is not None:
-        print(champion_line)
     return 0
 
 

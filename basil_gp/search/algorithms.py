@@ -143,7 +143,6 @@ def basil(
                 π* ← toolbox.improve (best elite) / toolbox.iterate (the best by
                      validation of the 4 fittest elites);
                 Q[d(π*)] ← π*, and π* is bred from
-            if the best elite's validation score is the best yet, it is Q's champion
             stop if the best elite's mean on the validation episodes reaches the
                 target, or has not improved for `patience` generations, or (after
                 breeding P') once the run's Gymnasium steps reach `step_budget`
@@ -161,9 +160,6 @@ def basil(
     Elites carried into the next generation are evaluated again on fresh episodes, and
     their new episodes are added to their old ones, so noise does not crown a lucky
     policy. Validation episodes (500,000 + i) are disjoint from the search episodes.
-    The archive's :attr:`~basil_gp.search.archive.MapElites.champion`, the best elite
-    by validation score of any generation, stays a candidate of
-    :func:`select_finalists` after a policy lucky on its search episodes takes its cell.
 
     Args:
         population: the initial policies (e.g. ``toolbox.population(n=200)``).
@@ -285,8 +281,6 @@ def basil(
         score = val - lam * best.complexity
         if score > best_score:
             best_score, stale = score, 0
-            archive.champion = toolbox.clone(best)
-            archive.champion.validation = val
         else:
             stale += 1
         if restart and stale > restart:  # a restarted search breeds from its own best
@@ -430,10 +424,10 @@ def select_finalists(
     archive: MapElites, toolbox: BasilToolbox, n: int, k: int = 10,
     episodes: int | None = None,
 ) -> list[Policy]:
-    """The ``n`` best of the ``k`` fittest elites and the archive's champion on
-    validation episodes (validation mean − λ · predicates), best first, each different
-    from the others once simplified (fewer where the elites hold fewer);
-    :func:`select_final` is the first. Each is a clone with a ``validation`` attribute.
+    """The ``n`` best of the ``k`` fittest elites on validation episodes (validation
+    mean − λ · predicates), best first, each different from the others once simplified
+    (fewer where the elites hold fewer); :func:`select_final` is the first. Each is a
+    clone with a ``validation`` attribute.
 
     Where the task has a best possible return (CartPole-v1: 500), each elite's score is
     bounded by it, and the elites are validated one by one, highest bound first, until
@@ -457,10 +451,6 @@ def select_finalists(
     spec = getattr(toolbox, "spec", None)
     candidates = archive.top(k)
     keys = [simplify(c, spec).key() for c in candidates]
-    champion = archive.champion
-    if champion is not None and simplify(champion, spec).key() not in keys:
-        candidates.append(champion)  # last: an elite wins a tie
-        keys.append(simplify(champion, spec).key())
     lam = float(toolbox.config["lam"])
     best_return = getattr(spec, "max_return", None)
     means: dict[int, float] = {}

@@ -112,11 +112,7 @@ class MapElites:
     - by grid cell, a tuple of ints: :meth:`elite_at`, :meth:`items`, :meth:`cell_of`
       (``archive[cell]`` is refused, so an index is never read as a cell);
     - :meth:`sample_elites`: drawn from the archive's own RNG; :meth:`data`: every elite
-      as a table;
-    - :attr:`champion`: the policy with the best validation score the search has seen
-      (set by :func:`~basil_gp.search.algorithms.basil`, ``None`` until then). It is
-      no cell's elite: a policy luckier on its search episodes may have taken its cell,
-      yet the final choice still weighs it.
+      as a table.
 
     How it differs from pyribs' ``GridArchive``, which it otherwise follows (``dims``,
     ``ranges``, ``cells``, ``empty``, ``qd_score_offset``, ``stats``, ``best_elite``,
@@ -192,7 +188,6 @@ class MapElites:
         self._best_cell: Cell | None = None
         self._ranked: list[Cell] | None = None  # the cells best first, until the next change
         self._stats: ArchiveStats | None = None  # made when read, until the next change
-        self.champion: Policy | None = None
 
     # -- the container ---------------------------------------------------------------
     def __len__(self) -> int:
@@ -315,7 +310,6 @@ class MapElites:
         self._best_cell = None
         self._ranked = None
         self._stats = None
-        self.champion = None
 
     def _put(self, elite: Policy) -> None:
         """Store ``elite`` in its ``cell`` (already checked) and bring the stats up to date."""
@@ -494,13 +488,25 @@ class MapElites:
 
     # -- persistence -----------------------------------------------------------------
     def to_dict(self) -> dict:
-        """A JSON-ready description: the grid, every elite with its policy as text, and
-        the :attr:`champion` where there is one."""
-        champion = self.champion
+        """A JSON-ready description: the grid and every elite with its policy as text."""
+        from ..language.syntax import unparse
+
         return {
             **self.grid(),
-            "elites": [_entry(elite) for _, elite in self.items()],
-            **({"champion": _entry(champion)} if champion is not None else {}),
+            "elites": [
+                {
+                    "cell": list(cell),
+                    "text": unparse(elite),
+                    "fitness": elite.fitness.values[0],
+                    "mean_return": elite.mean_return,
+                    "episodes": _episodes(elite),
+                    "rules": len(elite),
+                    "complexity": elite.complexity,
+                    "descriptor": list(getattr(elite, "descriptor", ())),
+                    **({"test": elite.test} if getattr(elite, "test", None) else {}),
+                }
+                for cell, elite in self.items()
+            ],
         }
 
     def grid(self) -> dict:
@@ -526,6 +532,8 @@ class MapElites:
 
         Version 1 files (``bins`` and ``qd_offset``, basil-gp 0.1.0) are read too.
         """
+        from ..language.syntax import parse
+
         archive = cls(
             descriptor=descriptor,
             dims=data["dims"] if "dims" in data else data["bins"],
@@ -534,9 +542,17 @@ class MapElites:
             qd_score_offset=data.get("qd_score_offset", data.get("qd_offset", 0.0)),
         )
         for entry in data["elites"]:
-            archive._put(_from_entry(entry))
-        if "champion" in data:
-            archive.champion = _from_entry(data["champion"])
+            elite = parse(entry["text"])
+            elite.fitness.values = (float(entry["fitness"]),)
+            if not math.isfinite(elite.fitness.values[0]):
+                raise ValueError(f"an elite's fitness must be finite, got {entry['fitness']}")
+            elite.mean_return = entry.get("mean_return")
+            elite.n_episodes = int(entry.get("episodes", 0))
+            elite.cell = tuple(entry["cell"])
+            elite.descriptor = tuple(entry.get("descriptor", ()))
+            if "test" in entry:
+                elite.test = entry["test"]
+            archive._put(elite)
         return archive
 
     @classmethod
@@ -559,57 +575,12 @@ class MapElites:
                 a == b and a.fitness.values == b.fitness.values
                 for (_, a), (_, b) in zip(mine, theirs)
             )
-            and _same_champion(self.champion, other.champion)
         )
 
     __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
         return f"MapElites(dims={self.dims}, labels={self.labels}, elites={len(self)})"
-
-
-def _entry(elite: Policy) -> dict:
-    """An elite as :meth:`MapElites.to_dict` writes it."""
-    from ..language.syntax import unparse
-
-    return {
-        "cell": list(elite.cell),
-        "text": unparse(elite),
-        "fitness": elite.fitness.values[0],
-        "mean_return": elite.mean_return,
-        "episodes": _episodes(elite),
-        "rules": len(elite),
-        "complexity": elite.complexity,
-        "descriptor": list(getattr(elite, "descriptor", ())),
-        **({"test": elite.test} if getattr(elite, "test", None) else {}),
-        **({"validation": float(elite.validation)} if hasattr(elite, "validation") else {}),
-    }
-
-
-def _from_entry(entry: dict) -> Policy:
-    """The elite of a :func:`_entry`."""
-    from ..language.syntax import parse
-
-    elite = parse(entry["text"])
-    elite.fitness.values = (float(entry["fitness"]),)
-    if not math.isfinite(elite.fitness.values[0]):
-        raise ValueError(f"an elite's fitness must be finite, got {entry['fitness']}")
-    elite.mean_return = entry.get("mean_return")
-    elite.n_episodes = int(entry.get("episodes", 0))
-    elite.cell = tuple(entry["cell"])
-    elite.descriptor = tuple(entry.get("descriptor", ()))
-    if "test" in entry:
-        elite.test = entry["test"]
-    if "validation" in entry:
-        elite.validation = float(entry["validation"])
-    return elite
-
-
-def _same_champion(a: Policy | None, b: Policy | None) -> bool:
-    if a is None or b is None:
-        return a is b
-    return (a == b and a.fitness.values == b.fitness.values
-            and getattr(a, "validation", None) == getattr(b, "validation", None))
 
 
 def _episodes(policy: Policy) -> int:
