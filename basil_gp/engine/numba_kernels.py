@@ -14,8 +14,8 @@ bits exact:
 
 - ``x ** 2`` is the C library's ``pow`` (see :mod:`basil_gp.engine.exact`), which is
   ``x * x`` except where that product's rounding error nears half a unit in the last
-  place. :func:`_square` computes the error exactly (Dekker's product) and calls ``pow``
-  only there, under glibc, whose ``pow`` is documented within 0.54 ULP (so it must round
+  place. :func:`_square` computes the error exactly (a fused multiply-add) and calls
+  ``pow`` only there, under glibc, whose ``pow`` is documented within 0.54 ULP (so it must round
   to ``x * x`` when the error is below 0.45 ULP); with another C library it always calls
   ``pow``. The exponent reaches the compiled code as a run-time argument, so that LLVM
   cannot turn the call into ``x * x`` itself;
@@ -50,14 +50,33 @@ except ImportError:  # pragma: no cover - numba is a dependency; kept optional a
 
 TASK_CODES = {CartPoleKernel: 0, MountainCarKernel: 1, AcrobotKernel: 2}
 TWO = 2.0  # the exponent of pow, passed at run time (see the module docstring)
-SPLIT = 134217729.0  # 2**27 + 1: Veltkamp's split of a float64 into two 26-bit halves
-TWO_53 = 9007199254740992.0
+TWO_52 = 4503599627370496.0
+# p * ULP_PROBE lies strictly between half a unit in the last place of p and one and a
+# half, so p + p * ULP_PROBE rounds to the next float up and (p + p * ULP_PROBE) - p is
+# the unit itself, exactly (any normal p > 0)
+ULP_PROBE = 2.0**-53 + 2.0**-105
 # glibc's pow is within 0.54 ULP (sysdeps/ieee754/dbl-64/e_pow.c), the fast path's premise
 SQUARE_FAST = platform.libc_ver()[0] == "glibc"
 
 
 def _njit(f):
     return numba.njit(cache=True, nogil=True)(f) if numba is not None else f
+
+
+if numba is not None:
+    from numba.core import types as _types
+    from numba.extending import intrinsic as _intrinsic
+
+    @_intrinsic
+    def _fma(typingctx, a, b, c):
+        """``a * b + c`` rounded once: LLVM's ``fma``, the instruction where the CPU has
+        one, else the C library's ``fma``; correct either way."""
+        def codegen(context, builder, signature, args):
+            return builder.fma(*args)
+
+        return _types.float64(_types.float64, _types.float64, _types.float64), codegen
+else:  # pragma: no cover - without Numba the compiled kernels never run
+    _fma = None
 
 
 # ---------------------------------------------------------------------------- CartPole
@@ -108,13 +127,11 @@ def _mountain_car_step(s, push, obs):
 def _square(x, two):
     """``pow(x, 2)`` of the C library, as cheaply as the premise above allows."""
     p = x * x
-    if SQUARE_FAST and 1e-140 < abs(x) < 1e140:  # no overflow or underflow in the split
-        c = SPLIT * x
-        hi = c - (c - x)
-        lo = x - hi
-        err = ((hi * hi - p) + 2.0 * hi * lo) + lo * lo  # x * x - p, exactly
-        mantissa, _ = math.frexp(p)  # p = mantissa * 2**e, ULP(p) = 2**(e - 53)
-        if mantissa != 0.5 and abs(err) * mantissa * TWO_53 <= 0.45 * p:
+    if SQUARE_FAST and 1e-140 < abs(x) < 1e140:  # p and its error are normal floats
+        err = _fma(x, x, -p)  # x * x - p, exactly
+        ulp = (p + p * ULP_PROBE) - p  # the unit in the last place of p
+        # a power of two has finer floats just below it: leave it to pow
+        if ulp * TWO_52 != p and abs(err) <= 0.45 * ulp:
             return p
     return x**two
 
