@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import math
 import platform
+from typing import Any
 
 import numpy as np
 
@@ -63,20 +64,21 @@ def _njit(f):
     return numba.njit(cache=True, nogil=True)(f) if numba is not None else f
 
 
+_fma: Any = None  # without Numba the compiled kernels never run
 if numba is not None:
     from numba.core import types as _types
     from numba.extending import intrinsic as _intrinsic
 
     @_intrinsic
-    def _fma(typingctx, a, b, c):
+    def _fma_intrinsic(typingctx, a, b, c):
         """``a * b + c`` rounded once: LLVM's ``fma``, the instruction where the CPU has
         one, else the C library's ``fma``; correct either way."""
         def codegen(context, builder, signature, args):
             return builder.fma(*args)
 
         return _types.float64(_types.float64, _types.float64, _types.float64), codegen
-else:  # pragma: no cover - without Numba the compiled kernels never run
-    _fma = None
+
+    _fma = _fma_intrinsic
 
 
 # ---------------------------------------------------------------------------- CartPole
