@@ -41,8 +41,18 @@ def start_states(task_id: str, seeds: Sequence[int]) -> tuple[np.ndarray, np.nda
         >>> state.shape, obs.shape, obs.dtype.name
         ((4, 2), (4, 2), 'float32')
     """
-    pairs = [_start(task_id, int(s)) for s in seeds]
+    return _stacked(task_id, tuple(int(s) for s in seeds))
+
+
+# A search validates on the same seeds every generation: their stacked states are kept.
+@functools.lru_cache(maxsize=8)
+def _stacked(task_id: str, seeds: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    pairs = [_start(task_id, s) for s in seeds]
     if not pairs:
         state, obs = _start(task_id, 0)
-        return np.empty((state.shape[0], 0)), np.empty((obs.shape[0], 0), obs.dtype)
-    return np.stack([p[0] for p in pairs], axis=1), np.stack([p[1] for p in pairs], axis=1)
+        state, obs = np.empty((state.shape[0], 0)), np.empty((obs.shape[0], 0), obs.dtype)
+    else:
+        state = np.stack([p[0] for p in pairs], axis=1)
+        obs = np.stack([p[1] for p in pairs], axis=1)
+    state.flags.writeable = obs.flags.writeable = False
+    return state, obs

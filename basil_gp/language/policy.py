@@ -115,6 +115,14 @@ class PolicyFitness(base.Fitness):
 
     weights = (1.0,)
 
+    def _values(self) -> tuple:
+        # DEAP divides each weighted value by its weight, a tuple made anew on every
+        # read; with the weight 1.0 the weighted values are the values, bit for bit
+        return self.wvalues
+
+    values = property(_values, base.Fitness.setValues, base.Fitness.delValues,
+                      base.Fitness.values.__doc__)
+
     def __deepcopy__(self, memo) -> PolicyFitness:
         # DEAP's copies through __init__ and its checks; its values are the only state
         new = PolicyFitness.__new__(PolicyFitness)

@@ -62,6 +62,7 @@ class Surrogate:
         self.weight = data.weights() / max(int(data.hold), 1)
         self._rows = np.arange(len(self.obs))
         self._masks: dict[Predicate, np.ndarray] = {}
+        self._rule_masks: dict[Rule, np.ndarray] = {}
         self.own = self.actions(policy)
         self._own_q = self.q[self._rows, self.own]
         self.max_change = max_change
@@ -69,13 +70,8 @@ class Surrogate:
     def actions(self, policy: Policy) -> np.ndarray:
         """``[N]`` the action ``policy`` takes at each recorded state."""
         out = np.full(len(self.obs), policy.fallback, dtype=np.int64)
-        decided = np.zeros(len(self.obs), dtype=bool)
-        for rule in policy:
-            fires = ~decided
-            for pred in rule.predicates:
-                fires &= self._mask(pred)
-            out[fires] = rule.action
-            decided |= fires
+        for rule in reversed(policy):  # an earlier rule overwrites a later one: first wins
+            out[self._holds_all(rule)] = rule.action
         return out
 
     def gain(self, policy: Policy, actions: np.ndarray | None = None) -> float:
@@ -111,6 +107,16 @@ class Surrogate:
         mask = self._masks.get(pred)
         if mask is None:
             mask = self._masks[pred] = _holds(pred, self.obs)
+        return mask
+
+    def _holds_all(self, rule: Rule) -> np.ndarray:
+        """Where every predicate of ``rule`` holds (kept: a search's candidates share
+        most of their rules)."""
+        mask = self._rule_masks.get(rule)
+        if mask is None:
+            masks = [self._mask(pred) for pred in rule.predicates]
+            mask = np.logical_and.reduce(masks) if masks else np.ones(len(self.obs), bool)
+            self._rule_masks[rule] = mask
         return mask
 
 
