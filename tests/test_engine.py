@@ -135,6 +135,18 @@ def test_compiled_square_is_the_c_library_pow():
     assert (want != product).sum() > 100  # the sample does hit pow's own roundings
 
 
+def test_the_unit_in_the_last_place_is_two_additions_away():
+    from basil_gp.engine.numba_kernels import ULP_PROBE
+
+    rng = np.random.default_rng(4)
+    powers = 2.0 ** np.arange(-900, 900)
+    p = np.concatenate([
+        rng.uniform(0.5, 1.0, 100_000) * 10.0 ** rng.integers(-280, 280, 100_000),
+        powers, np.nextafter(powers, 0), np.nextafter(powers, np.inf),
+    ])
+    assert np.array_equal((p + p * ULP_PROBE) - p, np.spacing(p))
+
+
 def test_default_seed_convention_and_single_policy():
     p = HAND["CartPole-v1"][1]
     got = evaluate(p, "CartPole-v1", episodes=4, seed=10)

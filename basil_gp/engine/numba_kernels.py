@@ -15,9 +15,9 @@ bits exact:
 - ``x ** 2`` is the C library's ``pow`` (see :mod:`basil_gp.engine.exact`), which is
   ``x * x`` except where that product's rounding error nears half a unit in the last
   place. :func:`_square` computes the error exactly (a fused multiply-add) and calls
-  ``pow`` only there, under glibc, whose ``pow`` is documented within 0.54 ULP (so it must round
-  to ``x * x`` when the error is below 0.45 ULP); with another C library it always calls
-  ``pow``. The exponent reaches the compiled code as a run-time argument, so that LLVM
+  ``pow`` only there, under glibc, whose ``pow`` is documented within 0.54 ULP (so it
+  must round to ``x * x`` when the error is below 0.45 ULP); with another C library it
+  always calls ``pow``. The exponent reaches the compiled code as a run-time argument, so that LLVM
   cannot turn the call into ``x * x`` itself;
 - ``sin``/``cos`` are the C library's, as NumPy's are on the machines checked.
 

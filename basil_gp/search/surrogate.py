@@ -94,7 +94,9 @@ class Surrogate:
         """The share of the recorded states where ``policy`` acts otherwise than ``π``;
         ``actions`` as for :meth:`gain`."""
         acts = self.actions(policy) if actions is None else actions
-        return float((acts != self.own).mean()) if len(self.own) else 0.0
+        # a count over the length: the mean of the booleans, bit for bit, without NumPy's
+        # float summation
+        return np.count_nonzero(acts != self.own) / len(self.own) if len(self.own) else 0.0
 
     def scored(self, policy: Policy) -> tuple[float, bytes]:
         """``(fitness, key)``: :meth:`fitness`, and the actions on the recorded states
