@@ -17,8 +17,8 @@ bits exact:
   place. :func:`_square` computes the error exactly (a fused multiply-add) and calls
   ``pow`` only there, under glibc, whose ``pow`` is documented within 0.54 ULP (so it
   must round to ``x * x`` when the error is below 0.45 ULP); with another C library it
-  always calls ``pow``. The exponent reaches the compiled code as a run-time argument, so that LLVM
-  cannot turn the call into ``x * x`` itself;
+  always calls ``pow``. The exponent reaches the compiled code as a run-time argument, so
+  that LLVM cannot turn the call into ``x * x`` itself;
 - ``sin``/``cos`` are the C library's, as NumPy's are on the machines checked.
 
 :func:`jit_ready` checks both on the machine (once per process, against NumPy); where
@@ -51,7 +51,7 @@ except ImportError:  # pragma: no cover - numba is a dependency; kept optional a
 
 TASK_CODES = {CartPoleKernel: 0, MountainCarKernel: 1, AcrobotKernel: 2}
 TWO = 2.0  # the exponent of pow, passed at run time (see the module docstring)
-TWO_52 = 4503599627370496.0
+TWO_52 = 4503599627370496.0  # 2**52: the unit times this is p where p is a power of two
 # p * ULP_PROBE lies strictly between half a unit in the last place of p and one and a
 # half, so p + p * ULP_PROBE rounds to the next float up and (p + p * ULP_PROBE) - p is
 # the unit itself, exactly (any normal p > 0)
