@@ -182,6 +182,13 @@ PROFILES: dict[str, TaskProfile] = {
             # the 30 fittest), the best result kept: they lift some starts more than
             # others (bench/results/NOTES.md)
             improve_starts=3,
+            # validation: a policy's mean over 1,000 episodes has a standard error of
+            # about 0.55, as large as the differences the final choice, its edits and
+            # their checks decide on; over 3,000 (0.3), seeds 0-19 gave a median of
+            # -75.98 and a worst seed of -78.72, against -76.81 and -79.10 (12 seeds
+            # better, 2 worse, 6 the same policy), for up to a fifth more time
+            # (bench/results/NOTES.md)
+            validation_episodes=3000,
         ),
         behaviour_dims=(4, 5),
         lowest_step_reward=-1.0,
