@@ -7,9 +7,11 @@ The CLI and notebooks call :func:`evolve`. Where the run lives on disk is
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from ..base.files import read_policy_text
@@ -43,6 +45,40 @@ from .run_dir import (
 # to 0.89; bench/results/NOTES.md).
 FINAL_SIGNIFICANCE = 1.0
 
+# Python's cyclic collector runs every 700 new container objects by default; a search makes
+# millions of short-lived ones (policies, rules, tuples) that hold no cycles and go as
+# their reference count drops, so the collections find nothing. See collections_deferred.
+GC_THRESHOLD = 50_000
+
+
+@contextlib.contextmanager
+def collections_deferred(threshold: int = GC_THRESHOLD) -> Iterator[None]:
+    """Within the block, the cyclic garbage collector ignores the objects that exist at
+    its start (``gc.freeze``: the imported modules, compiled kernels and caches a full
+    collection would otherwise walk each time) and runs once every ``threshold`` new
+    objects rather than 700; both are restored at its end (objects frozen before it stay
+    frozen). A run's results do not depend on when collections happen, only its time.
+
+    Example:
+        >>> import gc
+        >>> before = gc.get_threshold()
+        >>> with collections_deferred():
+        ...     gc.get_threshold()[0]
+        50000
+        >>> gc.get_threshold() == before
+        True
+    """
+    old, ours = gc.get_threshold(), gc.get_freeze_count() == 0
+    if ours:
+        gc.freeze()
+    gc.set_threshold(threshold, *old[1:])
+    try:
+        yield
+    finally:
+        gc.set_threshold(*old)
+        if ours:
+            gc.unfreeze()
+
 
 def default_out_dir(env: str) -> Path:
     """``runs/<env>-<timestamp>`` (a module-qualified id without its module).
@@ -58,6 +94,7 @@ def default_out_dir(env: str) -> Path:
     return Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
+@collections_deferred()
 def evolve(
     config: RunConfig,
     out: str | Path,
