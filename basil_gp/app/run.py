@@ -170,10 +170,11 @@ def evolve(
     warm_up(spec)  # the compiled kernels load once per process, before the clock starts
     started, cpu_started = time.perf_counter(), time.process_time()
     latest: dict = {}
+    config_data = config.to_dict()  # a deep copy: made once, not every generation
 
     def snapshot(gen, population, archive, logbook, finished=False) -> checkpoint.Frozen:
         return checkpoint.freeze(
-            config=config.to_dict(),
+            config=config_data,
             generation=gen,
             population=population,
             archive=archive,

@@ -22,9 +22,11 @@ def _env(task_id: str):
 
 @functools.lru_cache(maxsize=1 << 16)
 def _start(task_id: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    env = _env(task_id)
+    # The unwrapped env's own reset: gym.make's wrappers (the time limit, the order and
+    # passive checks) leave a native task's state and observation as they are
+    env = _env(task_id).unwrapped
     obs, _ = env.reset(seed=seed)
-    state = np.array(env.unwrapped.state, dtype=np.float64)
+    state = np.array(env.state, dtype=np.float64)
     obs = np.array(obs)
     state.flags.writeable = obs.flags.writeable = False
     return state, obs
