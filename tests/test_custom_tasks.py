@@ -472,8 +472,9 @@ def test_documented_tasks_keep_their_lambda_and_gymnasium_envs_validate_by_steps
     assert task_defaults(make_car)["validation_episodes"] == 1000  # 50 steps: the most
     forced = bg.get_task("CartPole-v1", env_kwargs={"max_episode_steps": 400})
     assert task_defaults(forced)["validation_episodes"] == 500
-    assert task_defaults("MountainCar-v0")["validation_episodes"] == 1000  # native: the
-    assert task_defaults("Acrobot-v1")["validation_episodes"] == 3000  # schema's, or documented
+    # a native task: the schema's 1,000, or what its profile documents
+    assert task_defaults("MountainCar-v0")["validation_episodes"] == 1000
+    assert task_defaults("Acrobot-v1")["validation_episodes"] == 3000
 
 
 def test_a_documented_lambda_follows_keyword_arguments_that_rescale_the_returns():

@@ -147,6 +147,19 @@ def test_the_unit_in_the_last_place_is_two_additions_away():
     assert np.array_equal((p + p * ULP_PROBE) - p, np.spacing(p))
 
 
+@pytest.mark.parametrize("task", ["CartPole-v1", "MountainCar-v0", "Acrobot-v1"])
+def test_start_states_are_those_of_gym_make_reset(task):
+    from basil_gp.engine.starts import start_states
+
+    seeds = [0, 1, 7, 123_456, 1_000_000]
+    state, obs = start_states(task, seeds)
+    env = gym.make(task)  # with its wrappers, as a user resets it
+    for i, seed in enumerate(seeds):
+        want_obs, _ = env.reset(seed=seed)
+        assert np.array_equal(obs[:, i], want_obs) and obs.dtype == want_obs.dtype
+        assert np.array_equal(state[:, i], np.asarray(env.unwrapped.state, np.float64))
+
+
 def test_default_seed_convention_and_single_policy():
     p = HAND["CartPole-v1"][1]
     got = evaluate(p, "CartPole-v1", episodes=4, seed=10)
