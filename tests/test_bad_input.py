@@ -240,6 +240,16 @@ def test_a_damaged_checkpoint_keeps_the_run_directory(capsys, files):
     assert (out / "best.basil").is_file()
 
 
+def test_a_damaged_validation_mean_in_a_checkpoint_is_named(capsys, files):
+    out = run_dir(capsys, files)
+    state = json.loads((out / "checkpoint.json").read_text())
+    assert state["validated"], "the run's validation means are kept"
+    state["validated"][0][2] = "high"
+    (out / "checkpoint.json").write_text(json.dumps(state))
+    status, _, err = run(capsys, "evolve", "--resume", out, "--generations", "3")
+    assert_one_message(status, err, "expected a number, got 'high'")
+
+
 def test_artefacts_follow_the_umask(capsys, files):
     old = os.umask(0o022)
     try:

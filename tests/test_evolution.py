@@ -401,21 +401,25 @@ def test_a_step_budget_needs_a_toolbox_that_counts_steps():
                             verbose=False)
 
 
-def test_a_run_resumed_with_a_larger_step_budget_goes_on_as_an_uninterrupted_one(tmp_path):
+# (2, 5000, 11000): the best elite after the cut was validated before it, and a resumed
+# run that had forgotten its validation means took their steps again
+@pytest.mark.parametrize("seed, cut, budget", [(0, 4_000, 9_000), (2, 5_000, 11_000)])
+def test_a_run_resumed_with_a_larger_step_budget_goes_on_as_an_uninterrupted_one(
+        tmp_path, seed, cut, budget):
     from basil_gp.app.config import RunConfig
     from basil_gp.app.run import evolve
 
     def config(budget):  # keyword arguments: Gymnasium's envs, where steps are counted
         return RunConfig(env="CartPole-v1", env_kwargs={"sutton_barto_reward": False},
-                         seed=0, population=8, generations=20, step_budget=budget,
+                         seed=seed, population=8, generations=30, step_budget=budget,
                          episodes=2, validation_episodes=5, test_episodes=5, target=1e9,
                          iterate_every=0, checkpoint_every=1, workers=1)
 
-    first = evolve(config(4_000), tmp_path / "cut")
-    again = evolve(config(4_000), tmp_path / "cut", resume=True)  # spent: nothing more
+    first = evolve(config(cut), tmp_path / "cut")
+    again = evolve(config(cut), tmp_path / "cut", resume=True)  # spent: nothing more
     assert list(again.logbook) == list(first.logbook)
-    resumed = evolve(config(9_000), tmp_path / "cut", resume=True)
-    full = evolve(config(9_000), tmp_path / "full")
-    assert len(full.logbook) > len(first.logbook) and full.logbook[-1]["steps"] >= 9_000
+    resumed = evolve(config(budget), tmp_path / "cut", resume=True)
+    full = evolve(config(budget), tmp_path / "full")
+    assert len(full.logbook) > len(first.logbook) and full.logbook[-1]["steps"] >= budget
     assert list(resumed.logbook) == list(full.logbook)
     assert resumed.archive == full.archive and str(resumed.best) == str(full.best)

@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import random
@@ -221,15 +222,48 @@ def rng_from_data(data: Any) -> tuple:
     return version, tuple(internal), _optional(_float)(gauss)
 
 
+def validated_to_data(key: tuple, episodes: int, mean: float) -> list:
+    """One validation mean as JSON data: ``[policy text, episodes, mean]``
+    (``key``: the policy's :meth:`~basil_gp.Policy.key`).
+
+    Example:
+        >>> from basil_gp.language.syntax import parse
+        >>> p = parse("if s[0] > 0.5 then 1 else 0")
+        >>> validated_to_data(p.key(), 1000, 12.5)
+        ['if s[0] > 0.5 then 1\\nelse 0\\n', 1000, 12.5]
+        >>> validated_from_data([validated_to_data(p.key(), 1000, 12.5)]) == {(p.key(), 1000): 12.5}
+        True
+    """
+    rules, fallback = key
+    return [unparse(Policy(rules, fallback)), int(episodes), float(mean)]
+
+
+def validated_from_data(data: Any) -> dict:
+    """The validation means :func:`validated_to_data` described, by ``(key, episodes)``."""
+    if not isinstance(data, list):
+        raise CheckpointError("its validation means are not a list")
+    out = {}
+    for entry in data:
+        if not isinstance(entry, list) or len(entry) != 3:
+            raise CheckpointError("a validation mean is [policy text, episodes, mean]")
+        text, episodes, mean = _str(entry[0]), _int(entry[1]), _float(entry[2])
+        if episodes < 1 or not math.isfinite(mean):
+            raise CheckpointError(f"a validation mean of {mean} on {episodes} episodes")
+        out[parse(text).key(), episodes] = mean
+    return out
+
+
 # -- the whole checkpoint ---------------------------------------------------------------
 
 
 def snapshot(*, config: dict, generation: int, population, archive, logbook, rng,
-             elapsed: float, cpu: float, finished: bool = False) -> dict:
-    """The run's state as JSON data (policies as text: later changes do not reach it)."""
+             elapsed: float, cpu: float, finished: bool = False,
+             validated: dict | None = None) -> dict:
+    """The run's state as JSON data (policies as text: later changes do not reach it);
+    ``validated``: the toolbox's validation means (``toolbox.validated``)."""
     return freeze(config=config, generation=generation, population=population,
                   archive=archive, logbook=logbook, rng=rng, elapsed=elapsed, cpu=cpu,
-                  finished=finished).data()
+                  finished=finished, validated=validated).data()
 
 
 class Frozen:
@@ -243,7 +277,8 @@ class Frozen:
     """
 
     def __init__(self, *, config: dict, generation: int, population, archive, logbook, rng,
-                 elapsed: float, cpu: float, finished: bool = False):
+                 elapsed: float, cpu: float, finished: bool = False,
+                 validated: dict | None = None):
         self.head = {
             "format": FORMAT,
             "version": VERSION,
@@ -260,9 +295,13 @@ class Frozen:
         self.archive_rng = archive._rng.getstate()
         self.header = list(logbook.header or ())
         self.records = list(logbook)
+        # validation means are only ever added: their number is their state
+        self.validated = {} if validated is None else validated
+        self.n_validated = len(self.validated)
 
     def data(self) -> dict:
         """The state as JSON data, exactly :func:`snapshot`'s at the capture."""
+        validated = itertools.islice(self.validated.items(), self.n_validated)
         return {
             **self.head,
             "rng": _state_to_data(self.rng),
@@ -273,6 +312,8 @@ class Frozen:
                 "rng": _state_to_data(self.archive_rng),
             },
             "logbook": {"header": self.header, "records": [_plain(dict(r)) for r in self.records]},
+            "validated": [validated_to_data(key, episodes, mean)
+                          for (key, episodes), mean in validated],
         }
 
 
@@ -339,6 +380,8 @@ def restore(state: dict, toolbox) -> tuple[list[Policy], MapElites, tools.Logboo
         archive = archive_from_data(state["archive"], toolbox.archive())
         logbook = logbook_from_data(state["logbook"])
         toolbox.rng.setstate(rng_from_data(state.get("rng")))
+        if hasattr(toolbox, "validated"):  # a checkpoint of before has none: measured again
+            toolbox.validated.update(validated_from_data(state.get("validated", [])))
     except CheckpointError:
         raise
     except BasilError as exc:  # a policy text that does not parse

@@ -183,6 +183,7 @@ def evolve(
             elapsed=toolbox_elapsed + time.perf_counter() - started,
             cpu=toolbox_cpu + time.process_time() - cpu_started,
             finished=finished,
+            validated=toolbox.validated,
         )
 
     def on_generation(gen, population, archive, logbook):

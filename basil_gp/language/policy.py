@@ -124,7 +124,11 @@ class PolicyFitness(base.Fitness):
                       base.Fitness.values.__doc__)
 
     def __deepcopy__(self, memo) -> PolicyFitness:
-        # DEAP's copies through __init__ and its checks; its values are the only state
+        return self.copy()
+
+    def copy(self) -> PolicyFitness:
+        """A copy (DEAP's copies through ``__init__`` and its checks; the values are the
+        only state)."""
         new = PolicyFitness.__new__(PolicyFitness)
         new.wvalues = self.wvalues
         return new
@@ -169,16 +173,33 @@ class Policy(list):
         self.signature: str | None = None
 
     def __deepcopy__(self, memo) -> Policy:
-        # Rules are immutable and shared; only the fitness and the other attributes are
-        # copied (DEAP's ``toolbox.clone`` is ``copy.deepcopy``, called for every child).
+        new = memo[id(self)] = self.clone()
+        return new
+
+    def clone(self) -> Policy:
+        """A deep copy, as ``copy.deepcopy`` makes it: the rules (immutable) are shared,
+        the fitness and every other attribute copied. The toolbox's ``clone``, called
+        for every child of a generation, without ``copy.deepcopy``'s dispatch.
+
+        Example:
+            >>> p = Policy([Rule((Predicate(0, ">", 0.3),), 1)])
+            >>> p.fitness.values = (2.0,)
+            >>> q = p.clone()
+            >>> q == p, q.fitness.values, q.fitness is p.fitness, q[0] is p[0]
+            (True, (2.0,), False, True)
+        """
         new = type(self).__new__(type(self))
-        memo[id(self)] = new
         list.__init__(new, self)
+        copied = new.__dict__
         for name, value in self.__dict__.items():
-            shared = isinstance(value, _ATOMIC) or (
+            if isinstance(value, _ATOMIC) or (
                 type(value) is tuple and all(isinstance(v, _ATOMIC) for v in value)
-            )
-            new.__dict__[name] = value if shared else copy.deepcopy(value, memo)
+            ):
+                copied[name] = value
+            elif type(value) is PolicyFitness:
+                copied[name] = value.copy()
+            else:
+                copied[name] = copy.deepcopy(value)
         return new
 
     def act(self, state) -> int:

@@ -79,7 +79,9 @@ class BasilToolbox(Protocol):
         ...
 
     def validate(self, policies: Sequence[Policy], episodes: int | None = None) -> np.ndarray:
-        """The mean return of each policy on the validation episodes."""
+        """The mean return of each policy on the validation episodes. :func:`basil`
+        validates the best elite every generation, often the same policy:
+        make_toolbox's remembers each policy's mean, so asking again costs nothing."""
         ...
 
     def select_elites(self, archive: MapElites, k: int) -> list[Policy]:
@@ -248,7 +250,6 @@ def basil(
         logbook = tools.Logbook()
         counted = ("steps",) if steps_taken else ()
         logbook.header = LOG_FIELDS + counted + (tuple(stats.fields) if stats else ())
-    validated: dict = {}
     spent = steps_so_far(logbook)  # a resumed run's steps, before this call's
     counted_from = steps_taken() if steps_taken else 0
     best_score, stale = progress_so_far(logbook, lam)
@@ -266,8 +267,7 @@ def basil(
         if improve_stall and stale and stale % improve_stall == 0:
             better = toolbox.improve(better or leader, gen, rounds=stall_rounds) or better
         if iterate_every and gen % iterate_every == 0:
-            start = better or _best_validated(toolbox, archive.top(ITERATE_FROM), lam,
-                                              validated)
+            start = better or _best_validated(toolbox, archive.top(ITERATE_FROM), lam)
             better = toolbox.iterate(start, gen) or better
         if better is not None:
             archive.update([better])
@@ -277,7 +277,7 @@ def basil(
         # Early stop on validation episodes, never on the search episodes.
         best = archive.best_elite
         assert best is not None  # the archive holds the population
-        (val,) = _validation_means(toolbox, [best], validated)
+        val = float(toolbox.validate([best])[0])
         score = val - lam * best.complexity
         if score > best_score:
             best_score, stale = score, 0
@@ -343,24 +343,13 @@ def population_elites(population, k: int) -> list:
     return distinct_fittest(sorted(population, key=lambda p: -p.fitness.values[0]), k)
 
 
-def _best_validated(toolbox: BasilToolbox, candidates: Sequence[Policy], lam: float,
-                    cache: dict) -> Policy:
+def _best_validated(toolbox: BasilToolbox, candidates: Sequence[Policy], lam: float) -> Policy:
     """The candidate with the best validation score (mean − λ · predicates), the first
     of equals: a round of policy iteration starts from it, not from a policy lucky on
     its few search episodes."""
-    means = _validation_means(toolbox, candidates, cache)
+    means = [float(m) for m in toolbox.validate(candidates)]
     scores = [m - lam * p.complexity for m, p in zip(means, candidates)]
     return candidates[max(range(len(candidates)), key=lambda i: (scores[i], -i))]
-
-
-def _validation_means(toolbox: BasilToolbox, policies: Sequence[Policy],
-                      cache: dict) -> list[float]:
-    """Each policy's validation mean, from ``cache`` (by :meth:`Policy.key`) where it is there,
-    else from one batched call of ``toolbox.validate``."""
-    fresh = list({p.key(): p for p in policies if p.key() not in cache}.values())
-    if fresh:
-        cache.update(zip((p.key() for p in fresh), map(float, toolbox.validate(fresh))))
-    return [cache[p.key()] for p in policies]
 
 
 def steps_so_far(logbook) -> int:

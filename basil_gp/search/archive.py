@@ -7,7 +7,6 @@ class docstring says where, and why, it differs.
 
 from __future__ import annotations
 
-import copy
 import enum
 import json
 import math
@@ -284,7 +283,7 @@ class MapElites:
             status = AddStatus.IMPROVE_EXISTING
         else:
             return AddStatus.NOT_ADDED
-        elite = copy.deepcopy(individual)
+        elite = individual.clone()
         elite.cell = cell
         elite.descriptor = values
         self._put(elite)

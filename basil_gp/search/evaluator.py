@@ -189,10 +189,23 @@ def episode_signature(seeds, returns, mean_state) -> str:
         >>> [p.signature == twins[0].signature for p in twins]
         [True, True, False]
     """
-    digest = hashlib.blake2b(digest_size=12)
-    for part in (seeds, returns, mean_state):
-        digest.update(np.ascontiguousarray(part, dtype=np.float64).tobytes())
-    return digest.hexdigest()
+    return _signatures(seeds, np.asarray(returns)[None], np.asarray(mean_state)[None])[0]
+
+
+def _signatures(seeds, returns: np.ndarray, states: np.ndarray) -> list[str]:
+    """:func:`episode_signature` of each row of ``returns`` ``[P, E]`` and ``states``
+    ``[P, D]`` on the same ``seeds``: the same digests, the seeds hashed once."""
+    prefix = hashlib.blake2b(digest_size=12)
+    prefix.update(np.ascontiguousarray(seeds, dtype=np.float64).tobytes())
+    returns = np.ascontiguousarray(returns, dtype=np.float64)
+    states = np.ascontiguousarray(states, dtype=np.float64)
+    out = []
+    for row, state in zip(returns, states):
+        digest = prefix.copy()
+        digest.update(row.tobytes())
+        digest.update(state.tobytes())
+        out.append(digest.hexdigest())
+    return out
 
 
 @dataclass(frozen=True)
@@ -302,11 +315,13 @@ class Evaluator:
             population, seeds, map=map, behaviour=self.behaviour or signatures,
             max_steps=self.horizon,
         )
+        digests = _signatures(seeds, returns, states) if signatures else None
+        totals = returns.sum(axis=1)  # row by row, as each row's own sum adds (the same bits)
         for i, policy in enumerate(population):
-            if signatures:
-                policy.signature = episode_signature(seeds, returns[i], states[i])
+            if digests is not None:
+                policy.signature = digests[i]
             n_new = returns.shape[1]
-            total = float(returns[i].sum())
+            total = float(totals[i])
             new_behaviour = states[i] if self.behaviour else None
             if merge and policy.fitness.valid and policy.n_episodes > 0:
                 n_old = policy.n_episodes

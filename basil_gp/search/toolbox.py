@@ -222,12 +222,14 @@ def make_toolbox(
 
     tb = base.Toolbox()
     tb.rng, tb.space, tb.spec, tb.seed, tb.evaluator = rng, space, spec, seed, evaluator
+    tb.validated = {}  # validation means, by policy and episodes (see _validate)
     tb.profile = profile
     tb.config = {**cfg, "thresholds": None, "seed": seed}
     tb.target = cfg["target"] if cfg["target"] is not None else spec.max_return
     counting = CountingMap(map if map is not None else builtins.map)
     tb.register("map", counting)
     tb.register("steps_taken", counting.taken)
+    tb.register("clone", Policy.clone)  # a deep copy, without copy.deepcopy's dispatch
     tb.register("individual", random_policy, rng, space)
     tb.register("population", tools.initRepeat, list, tb.individual)
     tb.register(
@@ -352,10 +354,20 @@ def _described(policy: Policy, generation: int, *, toolbox) -> Policy:
 
 
 def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = None) -> np.ndarray:
-    """Mean return of each policy over the validation episodes (500,000 + i)."""
-    seeds = validation_seeds(episodes or toolbox.config["validation_episodes"])
-    returns, _ = toolbox.evaluator.returns(policies, seeds, map=toolbox.map)
-    return returns.mean(axis=1)
+    """Mean return of each policy over the validation episodes (500,000 + i).
+
+    Remembered in ``toolbox.validated`` (``{(policy.key(), episodes): mean}``): the
+    episodes are the same every time, so a policy validated before on as many is not
+    run again, and the final choice reuses what the generations measured. A run's
+    checkpoint keeps them, so a resumed run takes the steps an uninterrupted one does.
+    """
+    n = episodes or toolbox.config["validation_episodes"]
+    memo = toolbox.validated
+    fresh = list({p.key(): p for p in policies if (p.key(), n) not in memo}.values())
+    if fresh:
+        returns, _ = toolbox.evaluator.returns(fresh, validation_seeds(n), map=toolbox.map)
+        memo.update(((p.key(), n), float(mean)) for p, mean in zip(fresh, returns.mean(axis=1)))
+    return np.array([memo[p.key(), n] for p in policies], dtype=np.float64)
 
 
 def select_elites(archive: MapElites, k: int) -> list[Policy]:
