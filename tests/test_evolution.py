@@ -12,7 +12,7 @@ from deap import tools
 
 import basil_gp as bg
 from basil_gp.base.errors import ConfigError
-from basil_gp.search.evaluator import confirm_seeds, search_seeds, test_seeds
+from basil_gp.search.evaluator import confirm_seeds, search_seeds, test_seeds, validation_seeds
 
 
 def small_run(seed, ngen=6, **config):
@@ -63,6 +63,25 @@ def test_horizon_cuts_the_search_episodes_and_never_the_validation_ones():
     assert idle.mean_return == -500.0  # horizon=0: the task's own time limit
     with pytest.raises(ConfigError, match="horizon must be an integer >= 0"):
         bg.make_toolbox("Acrobot-v1", horizon=-5)
+
+
+def test_validation_means_are_measured_once_per_policy_and_episodes():
+    # keyword arguments: Gymnasium's envs, where the toolbox counts every step
+    spec = bg.get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": False})
+    tb = bg.make_toolbox(spec, seed=0)
+    p, twin = bg.parse("if s[3] > 0 then 1 else 0"), bg.parse("if s[3] > 0 then 1 else 0")
+    q = bg.parse("if s[2] > 0 then 1 else 0")
+    first = tb.validate([p], episodes=4)
+    taken = tb.steps_taken()
+    assert taken > 0
+    again = tb.validate([q, twin], episodes=4)  # the equal policy is not run again
+    seeds = validation_seeds(4)
+    assert again[1] == first[0] == bg.evaluate([p], tb.spec, seeds=seeds)[0].mean()
+    assert again[0] == bg.evaluate([q], tb.spec, seeds=seeds)[0].mean()
+    assert tb.steps_taken() - taken == bg.evaluate([q], tb.spec, seeds=seeds)[0].sum()
+    assert tb.validate([p], episodes=6)[0] == bg.evaluate([p], tb.spec,
+                                                          seeds=validation_seeds(6))[0].mean()
+    assert set(tb.validated) == {(p.key(), 4), (q.key(), 4), (p.key(), 6)}
 
 
 def test_confirm_gives_the_fittest_of_a_generation_more_episodes():
