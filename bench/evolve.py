@@ -34,6 +34,7 @@ from report import median_run  # noqa: E402
 from basil_gp import unparse  # noqa: E402
 from basil_gp.app.config import RunConfig  # noqa: E402
 from basil_gp.app.run import evolve  # noqa: E402
+from basil_gp.engine import starts  # noqa: E402
 
 TASKS = ("CartPole-v1", "MountainCar-v0", "Acrobot-v1")
 
@@ -43,6 +44,10 @@ def run_seed(task: str, seed: int, **settings) -> dict:
     the best policy's held-out test mean and std, rules, predicates, text, generations,
     search wall time and search CPU time (the generations, the final choice, its edits
     and its threshold tuning), and the tuning rounds kept."""
+    # each search from the start states a fresh `basil evolve` has, none: the first
+    # validation's Gymnasium resets (1,000 of them) are its own, not an earlier seed's
+    starts._start.cache_clear()
+    starts._stacked.cache_clear()
     with tempfile.TemporaryDirectory() as tmp:
         config = RunConfig(env=task, seed=seed, **settings)
         result = evolve(config, Path(tmp) / "run")
