@@ -128,16 +128,18 @@ def make_toolbox(
 ) -> base.Toolbox:
     """A DEAP toolbox for evolving rule-list policies on ``task``.
 
-    Registered: ``individual``, ``population``, ``evaluate`` (one individual, DEAP style,
-    on fixed search episodes), ``evaluate_population`` (the whole population in one
-    batched call, on generation ``g``'s fresh episodes), ``validate``, ``mate``,
-    ``mutate``, ``select``, ``select_elites``, ``improve`` (advantage-guided edits of one
-    policy), ``iterate`` (a round of policy iteration on action values), ``map`` (the
-    given ``map``, counting the steps taken in Gymnasium's envs), ``steps_taken`` (that
-    count so far) and ``archive`` (a new :class:`MapElites` for the task). Also set:
-    ``rng`` (the one ``random.Random`` every operator draws from), ``space``, ``spec``,
-    ``profile`` (the task's :class:`~basil_gp.base.tasks.TaskProfile`), ``config`` and
-    ``target``.
+    Registered: ``clone`` (:meth:`Policy.clone <basil_gp.Policy.clone>`, a deep copy),
+    ``individual``, ``population``, ``evaluate`` (one individual, DEAP style, on fixed
+    search episodes), ``evaluate_population`` (the whole population in one batched call,
+    on generation ``g``'s fresh episodes), ``validate`` (each policy's mean remembered in
+    ``validated``), ``mate``, ``mutate``, ``select``, ``select_elites``, ``improve``
+    (advantage-guided edits of one policy), ``iterate`` (a round of policy iteration on
+    action values), ``map`` (the given ``map``, counting the steps taken in Gymnasium's
+    envs), ``steps_taken`` (that count so far) and ``archive`` (a new :class:`MapElites`
+    for the task). Also set: ``rng`` (the one ``random.Random`` every operator draws
+    from), ``space``, ``spec``, ``profile`` (the task's
+    :class:`~basil_gp.base.tasks.TaskProfile`), ``config``, ``target`` and ``validated``
+    (the validation means so far, by policy key and episodes).
 
     Args:
         task: a Gymnasium id (``"my_envs:MyCar-v0"`` imports ``my_envs`` first), a
