@@ -323,15 +323,16 @@ def freeze(**state) -> Frozen:
 
 
 def _capture(policy: Policy) -> tuple:
-    fields = tuple((name, policy.__dict__[name]) for name in _FIELDS if name in policy.__dict__)
-    return tuple(policy.fitness.values), fields
+    # the attributes as they are now: a later generation sets them anew, never in place
+    return tuple(policy.fitness.values), dict(policy.__dict__)
 
 
 def _policy_data(policy: Policy, held: tuple) -> dict:
-    values, fields = held
+    values, attributes = held
     data = {"text": unparse(policy), "fitness": [float(v) for v in values]}
-    for name, value in fields:
-        data[name] = _plain(value)
+    for name in _FIELDS:
+        if name in attributes:
+            data[name] = _plain(attributes[name])
     return data
 
 
