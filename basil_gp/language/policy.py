@@ -173,8 +173,7 @@ class Policy(list):
         self.signature: str | None = None
 
     def __deepcopy__(self, memo) -> Policy:
-        new = memo[id(self)] = self.clone()
-        return new
+        return self._copy(memo)
 
     def clone(self) -> Policy:
         """A deep copy, as ``copy.deepcopy`` makes it: the rules (immutable) are shared,
@@ -188,7 +187,12 @@ class Policy(list):
             >>> q == p, q.fitness.values, q.fitness is p.fitness, q[0] is p[0]
             (True, (2.0,), False, True)
         """
+        return self._copy(None)
+
+    def _copy(self, memo: dict | None) -> Policy:
         new = type(self).__new__(type(self))
+        if memo is not None:  # copy.deepcopy's: an attribute may refer back to the policy
+            memo[id(self)] = new
         list.__init__(new, self)
         copied = new.__dict__
         for name, value in self.__dict__.items():
@@ -199,7 +203,7 @@ class Policy(list):
             elif type(value) is PolicyFitness:
                 copied[name] = value.copy()
             else:
-                copied[name] = copy.deepcopy(value)
+                copied[name] = copy.deepcopy(value, memo)
         return new
 
     def act(self, state) -> int:
