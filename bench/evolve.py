@@ -44,8 +44,8 @@ def run_seed(task: str, seed: int, **settings) -> dict:
     the best policy's held-out test mean and std, rules, predicates, text, generations,
     search wall time and search CPU time (the generations, the final choice, its edits
     and its threshold tuning), and the tuning rounds kept."""
-    # each search from the start states a fresh `basil evolve` has, none: the first
-    # validation's Gymnasium resets (1,000 of them) are its own, not an earlier seed's
+    # as a fresh `basil evolve` starts, with no start states made yet: the first
+    # validation's 1,000 Gymnasium resets are this seed's own, not an earlier seed's
     starts._start.cache_clear()
     starts._stacked.cache_clear()
     with tempfile.TemporaryDirectory() as tmp:
