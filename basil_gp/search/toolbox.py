@@ -365,11 +365,13 @@ def _validate(policies: Sequence[Policy], *, toolbox, episodes: int | None = Non
     """
     n = episodes or toolbox.config["validation_episodes"]
     memo = toolbox.validated
-    fresh = list({p.key(): p for p in policies if (p.key(), n) not in memo}.values())
+    keys = [(p.key(), n) for p in policies]
+    fresh = {key: p for key, p in zip(keys, policies) if key not in memo}  # once each
     if fresh:
-        returns, _ = toolbox.evaluator.returns(fresh, validation_seeds(n), map=toolbox.map)
-        memo.update(((p.key(), n), float(mean)) for p, mean in zip(fresh, returns.mean(axis=1)))
-    return np.array([memo[p.key(), n] for p in policies], dtype=np.float64)
+        returns, _ = toolbox.evaluator.returns(list(fresh.values()), validation_seeds(n),
+                                               map=toolbox.map)
+        memo.update(zip(fresh, map(float, returns.mean(axis=1))))
+    return np.array([memo[key] for key in keys], dtype=np.float64)
 
 
 def select_elites(archive: MapElites, k: int) -> list[Policy]:
