@@ -46,8 +46,7 @@ def run_seed(task: str, seed: int, **settings) -> dict:
     and its threshold tuning), and the tuning rounds kept."""
     # as a fresh `basil evolve` starts, with no start states made yet: the first
     # validation's 1,000 Gymnasium resets are this seed's own, not an earlier seed's
-    starts._start.cache_clear()
-    starts._stacked.cache_clear()
+    starts.forget()
     with tempfile.TemporaryDirectory() as tmp:
         config = RunConfig(env=task, seed=seed, **settings)
         result = evolve(config, Path(tmp) / "run")

@@ -50,7 +50,7 @@ def engine_rate(policies, task, episodes, repeats, backend) -> tuple[float, int]
     steps = int(run.lengths.sum())  # (also compiles the kernels, or loads them, first)
     rates = []
     for _ in range(repeats):
-        starts._start.cache_clear()  # count Gymnasium's resets too
+        starts.forget()  # count Gymnasium's resets too
         t = time.perf_counter()
         evaluate(policies, task, episodes=episodes, seed=SEED, backend=backend)
         rates.append(steps / (time.perf_counter() - t))

@@ -58,3 +58,18 @@ def _stacked(task_id: str, seeds: tuple[int, ...]) -> tuple[np.ndarray, np.ndarr
         obs = np.stack([p[1] for p in pairs], axis=1)
     state.flags.writeable = obs.flags.writeable = False
     return state, obs
+
+
+def forget() -> None:
+    """Drop every start state made so far, as a fresh process has none: a benchmark that
+    runs searches or evaluations one after another in one process calls it between them,
+    so each pays its own Gymnasium resets.
+
+    Example:
+        >>> _ = start_states("CartPole-v1", [0])
+        >>> forget()
+        >>> _start.cache_info().currsize, _stacked.cache_info().currsize
+        (0, 0)
+    """
+    _start.cache_clear()
+    _stacked.cache_clear()
