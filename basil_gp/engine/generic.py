@@ -158,6 +158,7 @@ def rollout_generic(
     return (result, checked) if scripted else result
 
 
+LANDER_ENTRY_POINT = "gymnasium.envs.box2d.lunar_lander:LunarLander"
 _COPIES: dict = {}  # (thread, task, time limit) -> env copies kept for the next call
 
 
@@ -174,8 +175,39 @@ def env_copies(spec: TaskSpec, n: int, max_steps: int | None) -> list:
     """
     copies = _COPIES.setdefault((threading.get_ident(), spec, max_steps), [])
     while len(copies) < n:
-        copies.append(spec.make_env(max_episode_steps=max_steps))
+        copies.append(engine_env(spec, max_steps))
     return copies[:n]
+
+
+def engine_env(spec: TaskSpec, max_steps: int | None):
+    """A new env of ``spec`` with time limit ``max_steps``, for the engine to step:
+    :meth:`TaskSpec.make_env`, except that Gymnasium's LunarLander is made as
+    :class:`~basil_gp.engine.fast_lander.FastLunarLander` (the same steps, exactly, in
+    less time) where that is exact.
+
+    Example:
+        >>> from basil_gp.base.tasks import get_task
+        >>> type(engine_env(get_task("LunarLander-v3"), None).unwrapped).__name__
+        'FastLunarLander'
+    """
+    if _entry_point(spec) == LANDER_ENTRY_POINT:
+        from . import fast_lander  # needs Box2D, as the env does
+
+        if fast_lander.copied():
+            return fast_lander.make_env(spec, max_steps)
+    return spec.make_env(max_episode_steps=max_steps)
+
+
+def _entry_point(spec: TaskSpec):
+    """The registered entry point of ``spec``'s id (``None`` for a callable task)."""
+    if spec.factory is not None:
+        return None
+    import gymnasium as gym
+
+    try:
+        return gym.spec(spec.id).entry_point
+    except gym.error.Error:
+        return None
 
 
 def _running_stats(n_envs: int, d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
