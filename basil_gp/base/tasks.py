@@ -453,8 +453,9 @@ def get_task(
 # generations it can afford (LunarLander-v3 from scratch: 30 generations take seed 0
 # 20.9 M steps, 592 s on two cores, and seed 4 9 M steps, 235 s). 15 M steps were meant
 # to keep a run within ten minutes at the 28 k steps/s of a slower day; seeds 0-4 then
-# take 21 to 43 generations and 449 to 689 s (seeds 1 and 3 past ten minutes: steps are
-# not an even measure of time) and reach 89.16 to 151.14 (bench/results/NOTES.md).
+# take 21 to 43 generations and reach 89.16 to 151.14, in 449 to 689 s on Gymnasium's
+# own lander (seeds 1 and 3 past ten minutes: steps are not an even measure of time)
+# and 251 to 273 s on the engine's faster one, on a faster day (bench/results/NOTES.md).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     population=30, step_budget=15_000_000, test_elites=0, iterate_every=1, branch_points=24,
     # no threshold tuning: a round races 20 moves a predicate for about 300 episodes
