@@ -15,7 +15,9 @@ default backend's.
 A second table measures the Gymnasium path (``backend="gymnasium"``, what every task
 without a native kernel runs on) against the same plain loop, on the same episodes:
 LunarLander-v3 and the native tasks forced through it; the ratio there is the loop's
-rate over the engine's (the engine's overhead per step, 1.0 is none).
+rate over the engine's (the engine's overhead per step, 1.0 is none; below 1.0 on
+LunarLander-v3, whose engine copies take Gymnasium's step with less Python,
+``basil_gp.engine.fast_lander``).
 """
 
 from __future__ import annotations

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import doctest
 import importlib
+import importlib.util
 import inspect
 import pkgutil
 import re
@@ -16,6 +17,9 @@ MODULES = ["basil_gp"] + sorted(
     name for _, name, _ in pkgutil.walk_packages(basil_gp.__path__, prefix="basil_gp.")
 )
 
+# Modules that import an optional dependency, with the module it is.
+NEEDS = {"basil_gp.engine.fast_lander": "Box2D"}
+
 # Public names whose example is still to be written, with where it goes. The test below
 # fails as soon as one of them gains an example, so that this list only shrinks.
 PENDING: dict[str, str] = {}
@@ -23,6 +27,8 @@ PENDING: dict[str, str] = {}
 
 @pytest.mark.parametrize("name", MODULES)
 def test_docstring_examples(name):
+    if name in NEEDS and importlib.util.find_spec(NEEDS[name]) is None:
+        pytest.skip(f"{name} needs {NEEDS[name]}")
     module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0

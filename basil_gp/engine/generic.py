@@ -187,8 +187,8 @@ def engine_env(spec: TaskSpec, max_steps: int | None):
 
     Example:
         >>> from basil_gp.base.tasks import get_task
-        >>> type(engine_env(get_task("LunarLander-v3"), None).unwrapped).__name__
-        'FastLunarLander'
+        >>> type(engine_env(get_task("CartPole-v1"), 10).unwrapped).__name__
+        'CartPoleEnv'
     """
     if _entry_point(spec) == LANDER_ENTRY_POINT:
         from . import fast_lander  # needs Box2D, as the env does
