@@ -133,11 +133,12 @@ def test_each_task_value_the_help_names_is_the_one_a_run_gets(task):
 @needs_box2d
 def test_a_task_on_gymnasiums_envs_gets_the_values_the_help_names():
     config = RunConfig(env="LunarLander-v3").with_defaults()
+    documented = tasks.PROFILES["LunarLander-v3"].defaults  # its own (the test above)
     for name, value in tasks.GYMNASIUM_DEFAULTS.items():
         setting = SETTINGS[name]
         got = task_defaults("LunarLander-v3")[name] if setting.in_toolbox else getattr(
             config, name)
-        assert got == value, name
+        assert got == documented.get(name, value), name
         assert f"on Gymnasium's envs {settings.format_value(value)}" in settings.help_text(
             setting)
     assert config.episodes is None and task_defaults("LunarLander-v3")["episodes"] == 20

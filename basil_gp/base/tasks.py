@@ -224,7 +224,12 @@ PROFILES: dict[str, TaskProfile] = {
         # the rule of derived_defaults. lam: from scratch seeds 0-2 reach 152.95,
         # 159.64 and 139.39, against 116.26, 149.82 and 49.65 with the rule's 0.46 (and
         # -33.21 on seed 0 with the 1.8 of a share of 0.1 %; bench/results/NOTES.md)
-        defaults=dict(max_rules=12, max_predicates=3, lam=0.5, episodes=20),
+        # step_budget: seeds 0-4 were still climbing when 15 M steps (the budget of a
+        # task never seen) ran out; with 25 M every seed ends higher (median 146.88,
+        # worst 124.06, against 133.43 and 89.16) in 408 to 444 s on two cores
+        # (bench/results/NOTES.md)
+        defaults=dict(max_rules=12, max_predicates=3, lam=0.5, episodes=20,
+                      step_budget=25_000_000),
         behaviour_dims=(0, 3),  # mean x (which side it flies) and vy (how fast it descends)
         extra="box2d",
     ),
@@ -455,7 +460,8 @@ def get_task(
 # to keep a run within ten minutes at the 28 k steps/s of a slower day; seeds 0-4 then
 # take 21 to 43 generations and reach 89.16 to 151.14, in 449 to 689 s on Gymnasium's
 # own lander (seeds 1 and 3 past ten minutes: steps are not an even measure of time)
-# and 251 to 273 s on the engine's faster one, on a faster day (bench/results/NOTES.md).
+# and 251 to 273 s on the engine's faster one, on a faster day; its profile now gives it
+# 25 M (bench/results/NOTES.md).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     population=30, step_budget=15_000_000, test_elites=0, iterate_every=1, branch_points=24,
     # no threshold tuning: a round races 20 moves a predicate for about 300 episodes
