@@ -306,6 +306,21 @@ class TaskSpec:
         arguments, a callable): such a task never runs on a native kernel."""
         return self.factory is not None or bool(self.env_kwargs)
 
+    def make_kwargs(self, max_episode_steps: int | None = None) -> dict[str, Any]:
+        """The keyword arguments ``gymnasium.make`` makes this task's env with (a task
+        of a registered id): its ``env_kwargs`` and its time limit, or
+        ``max_episode_steps`` in its place.
+
+        Example:
+            >>> get_task("CartPole-v1", env_kwargs={"sutton_barto_reward": True}).make_kwargs(10)
+            {'sutton_barto_reward': True, 'max_episode_steps': 10}
+        """
+        kwargs = dict(self.env_kwargs)
+        limit = max_episode_steps or self.max_episode_steps  # get_task's limit too
+        if limit is not None:
+            kwargs["max_episode_steps"] = int(limit)
+        return kwargs
+
     def make_env(self, *, max_episode_steps: int | None = None, render_mode: str | None = None):
         """A new environment of this task (a Gymnasium ``Env``).
 
@@ -322,10 +337,7 @@ class TaskSpec:
         import gymnasium as gym
 
         if self.factory is None:
-            kwargs = dict(self.env_kwargs)
-            limit = max_episode_steps or self.max_episode_steps  # get_task's limit too
-            if limit is not None:
-                kwargs["max_episode_steps"] = int(limit)
+            kwargs = self.make_kwargs(max_episode_steps)
             if render_mode is None:
                 return gym.make(self.id, **kwargs)
             try:

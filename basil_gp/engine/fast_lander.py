@@ -74,8 +74,8 @@ def copied() -> bool:
 
 def make_env(spec: TaskSpec, max_episode_steps: int | None):
     """``gymnasium.make`` of ``spec`` (Gymnasium's LunarLander) with the env made as
-    :class:`FastLunarLander`: the same wrappers, keyword arguments and time limit as
-    :meth:`TaskSpec.make_env`.
+    :class:`FastLunarLander`: the same wrappers as :meth:`TaskSpec.make_env`, the same
+    keyword arguments and time limit (:meth:`TaskSpec.make_kwargs`).
 
     Example:
         >>> from basil_gp.base.tasks import get_task
@@ -83,12 +83,8 @@ def make_env(spec: TaskSpec, max_episode_steps: int | None):
         >>> type(env.unwrapped).__name__, env.spec.max_episode_steps
         ('FastLunarLander', 100)
     """
-    kwargs = dict(spec.env_kwargs)
-    limit = max_episode_steps or spec.max_episode_steps
-    if limit is not None:
-        kwargs["max_episode_steps"] = int(limit)
     fast = dataclasses.replace(gym.spec(spec.id), entry_point=_fast_lander)
-    return gym.make(fast, **kwargs)
+    return gym.make(fast, **spec.make_kwargs(max_episode_steps))
 
 
 def _fast_lander(**kwargs: Any) -> gym.Env:
