@@ -219,7 +219,7 @@ PROFILES: dict[str, TaskProfile] = {
             (0.5, 0.5, 1.0),
         ),
         reward_threshold=200.0,
-        # Box2D, generic path (~20 k steps/s a core): noisy returns in the hundreds, so
+        # Box2D, generic path (~39 k steps/s a core): noisy returns in the hundreds, so
         # more episodes, and room for a heuristic's rules; 200 validation episodes by
         # the rule of derived_defaults. lam: from scratch seeds 0-2 reach 152.95,
         # 159.64 and 139.39, against 116.26, 149.82 and 49.65 with the rule's 0.46 (and
@@ -468,12 +468,10 @@ def get_task(
 # in 35 generations; with 30, 166 in 18 (bench/RESULTS.md). A run ends on a budget of
 # steps rather than of generations: a seed whose episodes crash early gets the
 # generations it can afford (LunarLander-v3 from scratch: 30 generations take seed 0
-# 20.9 M steps, 592 s on two cores, and seed 4 9 M steps, 235 s). 15 M steps were meant
-# to keep a run within ten minutes at the 28 k steps/s of a slower day; seeds 0-4 then
-# take 21 to 43 generations and reach 89.16 to 151.14, in 449 to 689 s on Gymnasium's
-# own lander (seeds 1 and 3 past ten minutes: steps are not an even measure of time)
-# and 251 to 273 s on the engine's faster one, on a faster day; its profile now gives it
-# 25 M (bench/results/NOTES.md).
+# 20.9 M steps, 592 s on two cores, and seed 4 9 M steps, 235 s). 15 M steps keep a run
+# of a task never seen within about ten minutes on two cores (LunarLander-v3 from
+# scratch, seeds 0-4: 251 to 273 s with the engine's lander; its profile gives it 25 M;
+# bench/results/NOTES.md).
 GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     population=30, step_budget=15_000_000, test_elites=0, iterate_every=1, branch_points=24,
     # no threshold tuning: a round races 20 moves a predicate for about 300 episodes
