@@ -345,8 +345,8 @@ INSERT_TRUST = (0.05, 0.1, 0.2, 0.3, 0.5)
 ITERATE_RACE = (10, 40, 100)
 # ...and, where no finalist is significantly better at the last stage, those still ahead
 # run on to these many episodes: a gain of +7 with a paired standard deviation of 110 an
-# episode (LunarLander-v3) clears 1.5 standard errors only after about 550 of them, one of
-# +4 after about 1,500. LunarLander-v3 from scratch, seeds 0-4: median 169.51 and worst
+# episode (LunarLander-v3) clears 1.5 standard errors only after about 550 of them; after
+# 1,500 a gain of +4.3 does. LunarLander-v3 from scratch, seeds 0-4: median 169.51 and worst
 # 162.00 with the stage of 1,500, against 166.96 and 139.82 without it
 # (bench/results/NOTES.md)
 ITERATE_EXTEND = (250, 600, 1500)
