@@ -38,16 +38,9 @@ import machine  # noqa: E402
 import basil_gp as bg  # noqa: E402
 from basil_gp.engine import branch_values  # noqa: E402
 from basil_gp.engine.parallel import ProcessPoolMap  # noqa: E402
-from basil_gp.search.edits import branch_settings, propose  # noqa: E402
+from basil_gp.search.edits import branch_settings  # noqa: E402
 from basil_gp.search.evaluator import improve_seeds  # noqa: E402
-from basil_gp.search.surrogate import (  # noqa: E402
-    INSERT_TRUST,
-    TRUST,
-    Surrogate,
-    _shortlist,
-    insertions,
-    surrogate_search,
-)
+from basil_gp.search.surrogate import Surrogate, round_proposals  # noqa: E402
 
 PROPOSALS = 32
 STARTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results",
@@ -55,14 +48,7 @@ STARTS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results",
 
 
 def searched_and_inserted(policy, surrogate, data, tb):
-    lam = tb.evaluator.lam
-    searched = [p for radius in TRUST
-                for p in surrogate_search(policy, Surrogate(data, policy, lam, radius), tb)]
-    sources = [searched, insertions(policy, surrogate, tb.space, trust=INSERT_TRUST,
-                                    k=PROPOSALS, distinct=True)]
-    if len(policy) >= tb.space.max_rules:
-        sources.append([e.policy for e in propose(policy, data, tb.space, lam, k=PROPOSALS)])
-    return _shortlist(surrogate, sources, PROPOSALS)
+    return round_proposals(policy, data, tb, k=PROPOSALS)[1]
 
 
 def random_mutants(policy, surrogate, data, tb):

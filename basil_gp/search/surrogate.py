@@ -389,10 +389,9 @@ def iterate(
         ``policy`` itself, and ``dict(move="iterate", predicted, gain, accepted)``.
     """
     from ..engine import branch_values
-    from .edits import _race, _set_fitness, branch_settings, propose
+    from .edits import _race, _set_fitness, branch_settings
     from .evaluator import extension_seeds, improve_seeds
 
-    lam = toolbox.evaluator.lam
     branch, check = improve_seeds(toolbox.seed, 0, episodes, race[-1], key=key)
     if extend and extend[-1] > race[-1]:
         more = extension_seeds(toolbox.seed, key, extend[-1] - race[-1],
@@ -400,16 +399,8 @@ def iterate(
         check = np.concatenate([check, more])
     data = branch_values(policy, toolbox.spec, branch, map=toolbox.map,
                          **branch_settings(toolbox))
-    surrogate = Surrogate(data, policy, lam)
-    searched = [p for radius in trust
-                for p in surrogate_search(policy, Surrogate(data, policy, lam, radius), toolbox)]
-    inserted = insertions(policy, surrogate, toolbox.space, trust=insert_trust, k=proposals,
-                          distinct=True)
-    sources = [searched, inserted]
-    if len(policy) >= toolbox.space.max_rules:  # no room for an insertion: edit a rule
-        sources.append([e.policy for e in propose(policy, data, toolbox.space, lam,
-                                                  k=proposals)])
-    pool = _shortlist(surrogate, sources, proposals)
+    surrogate, pool = round_proposals(policy, data, toolbox, trust=trust,
+                                      insert_trust=insert_trust, k=proposals)
     record = dict(move="iterate", predicted=surrogate.fitness(pool[0]) if pool else 0.0,
                   gain=0.0, accepted=False)
     if not pool:
@@ -424,6 +415,34 @@ def iterate(
     record["accepted"] = True
     record["predicted"] = surrogate.fitness(better)
     return better, record
+
+
+def round_proposals(
+    policy: Policy,
+    data: BranchValues,
+    toolbox,
+    *,
+    trust: Sequence[float] = TRUST,
+    insert_trust: Sequence[float] = INSERT_TRUST,
+    k: int = 32,
+) -> tuple[Surrogate, list[Policy]]:
+    """The surrogate of ``data`` and the ``k`` proposals a round of :func:`iterate`
+    races: the best by it of :func:`surrogate_search` at each radius of ``trust``, of
+    :func:`insertions` of distinct shapes with the radii ``insert_trust`` and, where the
+    rule list is full, of the edits of :func:`~basil_gp.search.edits.propose`, an equal
+    share from each source (:func:`_shortlist`)."""
+    from .edits import propose
+
+    lam = toolbox.evaluator.lam
+    surrogate = Surrogate(data, policy, lam)
+    searched = [p for radius in trust
+                for p in surrogate_search(policy, Surrogate(data, policy, lam, radius), toolbox)]
+    inserted = insertions(policy, surrogate, toolbox.space, trust=insert_trust, k=k,
+                          distinct=True)
+    sources = [searched, inserted]
+    if len(policy) >= toolbox.space.max_rules:  # no room for an insertion: edit a rule
+        sources.append([e.policy for e in propose(policy, data, toolbox.space, lam, k=k)])
+    return surrogate, _shortlist(surrogate, sources, k)
 
 
 def _shortlist(surrogate: Surrogate, sources: list[list[Policy]], k: int) -> list[Policy]:
