@@ -119,6 +119,55 @@ def test_compiled_kernels_equal_numpy_kernels(task):
         assert np.array_equal(getattr(compiled, name), getattr(arrays, name)), name
 
 
+def parents_and_children(task, n_parents, n_children, seed):
+    """Random parents, then copies and mutants of them (the search's own operators), and
+    each one's parent index (-1 for a parent)."""
+    from basil_gp import make_toolbox
+
+    tb = make_toolbox(task, seed=seed)
+    rng = np.random.default_rng(seed)
+    parents = random_policies(task, n_parents, seed) + HAND[task]
+    policies, references = list(parents), [-1] * len(parents)
+    for _ in range(n_children):
+        j = int(rng.integers(len(parents)))
+        child = tb.clone(parents[j])
+        if rng.random() < 0.6:
+            (child,) = tb.mutate(child)
+        policies.append(child)
+        references.append(j)
+    return policies, references
+
+
+@pytest.mark.parametrize("backend", ("numba", "gymnasium"))
+@pytest.mark.parametrize("task", sorted(HAND))
+def test_children_following_their_parents_paths_get_the_same_results(task, backend):
+    policies, references = parents_and_children(task, 8, 60, seed=5)
+    seeds = list(range(300, 306))
+    run = dict(seeds=seeds, details=True, backend=backend)
+    plain = evaluate(policies, task, **run)
+    shared = evaluate(policies, task, **run, references=references)
+    for name in ("returns", "lengths", "state_mean", "state_min", "state_max", "rule_counts"):
+        assert np.array_equal(getattr(plain, name), getattr(shared, name)), name
+    assert np.array_equal(evaluate(policies, task, seeds=seeds, backend=backend,
+                                   references=references), plain.returns)
+    # both cases occur: a child's episode that is its parent's, and one that turns away
+    child, parent = np.arange(len(references)), np.array(references)
+    kids = child[parent >= 0]
+    same = (plain.lengths[kids] == plain.lengths[parent[kids]]) & (
+        plain.state_mean[kids] == plain.state_mean[parent[kids]]).all(axis=2)
+    assert same.any() and not same.all()
+
+
+def test_references_that_cannot_be_followed_are_ignored():
+    policies = HAND["CartPole-v1"] * 2
+    want = evaluate(policies, "CartPole-v1", seeds=[1, 2])
+    for refs in ([-1, 3, 0, 1], [0, 0, 0, 0], [-1, 0, 1, 2]):  # later, itself, chained
+        got = evaluate(policies, "CartPole-v1", seeds=[1, 2], references=refs)
+        assert np.array_equal(got, want)
+    with pytest.raises(ValueError, match="one entry per policy"):
+        evaluate(policies, "CartPole-v1", seeds=[1], references=[-1])
+
+
 def test_compiled_square_is_the_c_library_pow():
     from basil_gp.engine.numba_kernels import TWO, _math_sample
 

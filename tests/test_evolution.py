@@ -168,6 +168,38 @@ def test_same_seed_same_archive_bit_for_bit():
     assert c != a
 
 
+def test_each_child_names_the_elite_its_first_rules_come_from():
+    tb = bg.make_toolbox("CartPole-v1", seed=4, max_rules=4)
+    elites = tb.population(n=6)
+    tb.register("mutate", lambda child: (child,))  # children are copies or crossovers
+    offspring = bg.algorithms._breed(tb, elites, 60, cxpb=0.5, mutpb=0.0)
+    assert all(p.parent is None for p in offspring[:6])
+    children = offspring[6:]
+    assert {p.parent for p in children} <= set(range(6))
+    for child in children:
+        parent = offspring[child.parent]
+        assert child[:1] == parent[:1]  # a crossover keeps at least the first rule
+    assert sum(child == offspring[child.parent] for child in children) > 10  # copies
+
+
+@pytest.mark.parametrize("backend", ("auto", "gymnasium"))
+def test_children_following_their_parents_paths_change_no_run(backend, monkeypatch):
+    """The search's references (children to parents, proposals to the policy raced)
+    save steps and nothing else: the same archive, logbook and steps counted."""
+    config = dict(backend=backend, episodes=4, confirm=5)
+    want, log_want = small_run(6, ngen=4, **config)
+    returns = bg.search.evaluator.Evaluator.returns
+
+    def without(self, *args, references=None, **kwargs):
+        return returns(self, *args, **kwargs)
+
+    monkeypatch.setattr(bg.search.evaluator.Evaluator, "returns", without)
+    got, log_got = small_run(6, ngen=4, **config)
+    assert got == want
+    assert [e.fitness.values for e in got] == [e.fitness.values for e in want]
+    assert list(log_got) == list(log_want)
+
+
 def test_deap_easimple_and_eamupluslambda_run_with_the_toolbox():
     tb = bg.make_toolbox("CartPole-v1", seed=2)
     random.seed(0)  # DEAP's own algorithms draw from the global random module

@@ -274,7 +274,7 @@ class _Noisy:
     def __init__(self):
         self.calls: list[tuple[int, int]] = []
 
-    def returns(self, policies, seeds, map=map):
+    def returns(self, policies, seeds, map=map, references=None):
         self.calls.append((len(policies), len(seeds)))
         rows = [[{0: 0.0, 1: 5.0, 2: -30.0}[len(p)]
                  + np.random.default_rng([99, int(s)]).normal(0, 110)

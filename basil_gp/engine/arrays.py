@@ -236,6 +236,28 @@ def compile_policies(policies: Sequence[Policy] | Policy) -> CompiledPolicies:
     return CompiledPolicies(*(_frozen(a) for a in arrays))  # type: ignore[arg-type]
 
 
+def followed_references(references, n_policies: int) -> np.ndarray:
+    """Each policy's reference as the engine follows it (``-1``: none): ``references``
+    (``None``: none at all) kept only where it names an earlier policy that is not
+    itself a follower, since a followed policy must run its whole episode.
+
+    Example:
+        >>> followed_references([-1, 0, 0, 1, 5], 5).tolist()
+        [-1, -1, 0, 1, -1]
+    """
+    reference = np.full(n_policies, -1, np.intp)
+    if references is None:
+        return reference
+    given = np.asarray(references, dtype=np.intp).reshape(-1)
+    if len(given) != n_policies:
+        raise ValueError(f"references must have one entry per policy ({n_policies}), "
+                         f"got {len(given)}")
+    ok = (given >= 0) & (given < np.arange(n_policies))
+    reference[ok] = given[ok]
+    reference[np.isin(np.arange(n_policies), reference[ok])] = -1
+    return reference
+
+
 def extend_observations(obs_t: np.ndarray) -> np.ndarray:
     """``[2D, B]`` from ``[D, B]`` observations: the values, then their negations.
 

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..base.tasks import TaskSpec, get_task
-from .arrays import CompiledPolicies, PolicyBatch, extend_observations
+from .arrays import CompiledPolicies, PolicyBatch, extend_observations, followed_references
 from .numpy_kernels import Rollout
 from .steps import count
 
@@ -37,6 +37,7 @@ def rollout_generic(
     prefixes: Sequence[np.ndarray] | None = None,
     check_steps: np.ndarray | None = None,
     stop_steps: np.ndarray | None = None,
+    references: Sequence[int] | None = None,
 ) -> Rollout | tuple[Rollout, np.ndarray]:
     """Run every policy on every seed's episode in copies of the task's Gymnasium env.
 
@@ -54,6 +55,11 @@ def rollout_generic(
             returned too (``[E, D]``), to check that a replay met the recorded state.
         stop_steps: with ``prefixes``, the step count at which each episode stops
             early (its return is then that of its first ``stop_steps[i]`` steps).
+        references: for each policy, an earlier one (``-1``: none): where a policy
+            picks its reference's action at every state of the reference's episode, it
+            has the same episode (the env is deterministic once reset), which is not
+            run again. Its steps are counted all the same, so a step budget spends as
+            without.
 
     Example:
         >>> from basil_gp.language.policy import Policy, Predicate, Rule
@@ -75,7 +81,6 @@ def rollout_generic(
         checks = np.full(n_ep, -1, dtype=np.int64) if check_steps is None else check_steps
         stops = np.full(n_ep, -1, dtype=np.int64) if stop_steps is None else stop_steps
         checked = np.full((n_ep, get_task(task).obs_dim), np.nan)
-    n_envs = max(1, min(n_envs, total))
     seeds = [int(s) for s in seeds]
     returns = np.zeros(total)
     lengths = np.zeros(total, dtype=np.int64)
@@ -89,64 +94,85 @@ def rollout_generic(
         return (result, checked) if scripted else result
     spec = get_task(task)
     d = spec.obs_dim
-    envs = env_copies(spec, n_envs, max_steps)
+    stats = (np.zeros((total, d)), np.full((total, d), np.inf), np.full((total, d), -np.inf))
+    reference = followed_references(None if scripted else references, n_pol)
+    followers = np.flatnonzero(reference >= 0)
+    paths: dict = {}  # item of a referenced policy -> its observations and actions
+    recorded = np.zeros(n_pol, bool)
+    recorded[reference[followers]] = True
+    envs = env_copies(spec, min(n_envs, total), max_steps)
     try:
-        stats = (np.zeros((total, d)), np.full((total, d), np.inf), np.full((total, d), -np.inf))
-        slot = np.arange(n_envs)  # queue item of each copy; >= total: idle
-        next_item = n_envs
-        ret = np.zeros(n_envs)
-        steps = np.zeros(n_envs, dtype=np.int64)
-        run = _running_stats(n_envs, d)
-        # float64: a float32 observation widens exactly, and compares as Policy.act does
-        obs = np.zeros((n_envs, d))
-        for i, env in enumerate(envs):
-            obs[i] = env.reset(seed=seeds[slot[i] % n_ep])[0]
-        batch = PolicyBatch(compiled, slot // n_ep, d, np.float64)
-        while True:
-            active = slot < total
-            if not active.any():
-                break
-            ext = extend_observations(np.ascontiguousarray(obs.T))
-            rules = batch.decide(ext)
-            flat = batch.rule_base + rules
-            if details:
-                o = obs.T
-                np.add(run[0], o, out=run[0], where=active)
-                np.minimum(run[1], o, out=run[1], where=active)
-                np.maximum(run[2], o, out=run[2], where=active)
-                counts += np.bincount(flat[active], minlength=n_counts)
-            chosen = actions_of[flat]
-            if scripted:
-                item = np.where(active, slot, 0)
-                hit = active & (steps == checks[item])
-                if hit.any():
-                    checked[item[hit]] = obs[hit]
-                forced = active & (steps < prefix_len[item])
-                if forced.any():
-                    chosen = np.where(forced, script[item, np.minimum(steps, script.shape[1] - 1)],
-                                      chosen)
-            finished = []
-            for i in np.flatnonzero(active):  # type: ignore[assignment]
-                ob, reward, terminated, truncated, _ = envs[i].step(int(chosen[i]))
-                obs[i] = ob
-                ret[i] += float(reward)
-                steps[i] += 1
-                if terminated or truncated or (scripted and steps[i] == stops[slot[i]]):
-                    finished.append(i)
-            for i in finished:
-                item = slot[i]
-                returns[item], lengths[item] = ret[i], steps[i]
-                for total_stat, running in zip(stats, run):
-                    total_stat[item] = running[:, i]
-                ret[i], steps[i] = 0.0, 0
-                run[0][:, i], run[1][:, i], run[2][:, i] = 0.0, np.inf, -np.inf
-                slot[i] = next_item
-                next_item += 1
-                if slot[i] < total:
-                    obs[i] = envs[i].reset(seed=seeds[slot[i] % n_ep])[0]
-            renewed = [i for i in finished if slot[i] < total]
-            if renewed:  # only those copies' columns change
-                batch.assign(np.array(renewed), slot[renewed] // n_ep)
+        for second in range(2 if len(followers) else 1):
+            if not second:  # the items of the policies that follow none
+                queue = np.flatnonzero(np.repeat(reference < 0, n_ep))
+            else:  # the followers' items that turn away from their references' paths
+                queue = _follow(compiled, reference, followers, paths, n_ep, returns,
+                                lengths, stats, counts if details else None)
+            if not len(queue):
+                continue
+            n_run = min(n_envs, len(queue))
+            slot = np.arange(n_run)  # the place in the queue of each copy's item
+            next_item = n_run
+            ret = np.zeros(n_run)
+            steps = np.zeros(n_run, dtype=np.int64)
+            run = _running_stats(n_run, d)
+            record: list[list] = [[] for _ in range(n_run)]  # a referenced item's (obs, action)
+            # float64: a float32 observation widens exactly, and compares as Policy.act does
+            obs = np.zeros((n_run, d))
+            for i in range(n_run):
+                obs[i] = envs[i].reset(seed=seeds[queue[i] % n_ep])[0]
+            batch = PolicyBatch(compiled, queue[slot] // n_ep, d, np.float64)
+            while True:
+                active = slot < len(queue)
+                if not active.any():
+                    break
+                item = queue[np.minimum(slot, len(queue) - 1)]
+                ext = extend_observations(np.ascontiguousarray(obs.T))
+                rules = batch.decide(ext)
+                flat = batch.rule_base + rules
+                if details:
+                    o = obs.T
+                    np.add(run[0], o, out=run[0], where=active)
+                    np.minimum(run[1], o, out=run[1], where=active)
+                    np.maximum(run[2], o, out=run[2], where=active)
+                    counts += np.bincount(flat[active], minlength=n_counts)
+                chosen = actions_of[flat]
+                if scripted:
+                    hit = active & (steps == checks[item])
+                    if hit.any():
+                        checked[item[hit]] = obs[hit]
+                    forced = active & (steps < prefix_len[item])
+                    if forced.any():
+                        chosen = np.where(
+                            forced, script[item, np.minimum(steps, script.shape[1] - 1)], chosen
+                        )
+                finished = []
+                for i in np.flatnonzero(active):  # type: ignore[assignment]
+                    if recorded[item[i] // n_ep]:
+                        record[i].append((obs[i].copy(), chosen[i]))
+                    ob, reward, terminated, truncated, _ = envs[i].step(int(chosen[i]))
+                    obs[i] = ob
+                    ret[i] += float(reward)
+                    steps[i] += 1
+                    if terminated or truncated or (scripted and steps[i] == stops[item[i]]):
+                        finished.append(i)
+                for i in finished:
+                    done = item[i]
+                    returns[done], lengths[done] = ret[i], steps[i]
+                    for total_stat, running in zip(stats, run):
+                        total_stat[done] = running[:, i]
+                    if record[i]:
+                        visited, picked = zip(*record[i])
+                        paths[done], record[i] = (np.stack(visited), np.array(picked)), []
+                    ret[i], steps[i] = 0.0, 0
+                    run[0][:, i], run[1][:, i], run[2][:, i] = 0.0, np.inf, -np.inf
+                    slot[i] = next_item
+                    next_item += 1
+                    if slot[i] < len(queue):
+                        obs[i] = envs[i].reset(seed=seeds[queue[slot[i]] % n_ep])[0]
+                renewed = [i for i in finished if slot[i] < len(queue)]
+                if renewed:  # only those copies' columns change
+                    batch.assign(np.array(renewed), queue[slot[renewed]] // n_ep)
     except BaseException:
         # a copy may be mid-episode: never reuse it
         _COPIES.pop((threading.get_ident(), spec, max_steps), None)
@@ -156,6 +182,32 @@ def rollout_generic(
     count(lengths.sum())
     result = _result(returns, lengths, n_pol, n_ep, counts, stats, details)
     return (result, checked) if scripted else result
+
+
+def _follow(compiled, reference, followers, paths, n_ep, returns, lengths, stats, counts):
+    """Each follower's episodes that its reference's path decides: where it picks the
+    path's action at every state, the reference's results are its own (and, with
+    ``counts``, its rules' firings on the path are counted). Returns the items left to
+    run."""
+    left = []
+    width = compiled.max_rules + 1
+    for p in followers:
+        for e in range(n_ep):
+            item, done = p * n_ep + e, reference[p] * n_ep + e
+            if done not in paths:
+                left.append(item)
+                continue
+            obs, picked = paths[done]
+            actions, rules = compiled.act(obs, np.full(len(obs), p))
+            if not np.array_equal(actions, picked):
+                left.append(item)
+                continue
+            returns[item], lengths[item] = returns[done], lengths[done]
+            for stat in stats:
+                stat[item] = stat[done]
+            if counts is not None:
+                counts += np.bincount(p * width + rules, minlength=len(counts))
+    return np.array(left, dtype=np.int64)
 
 
 LANDER_ENTRY_POINT = "gymnasium.envs.box2d.lunar_lander:LunarLander"

@@ -38,7 +38,7 @@ from . import acrobot as ac
 from . import cartpole as cp
 from . import mountain_car as mc
 from .acrobot import AcrobotKernel
-from .arrays import CompiledPolicies
+from .arrays import CompiledPolicies, followed_references
 from .cartpole import CartPoleKernel
 from .mountain_car import MountainCarKernel
 from .numpy_kernels import Rollout
@@ -50,6 +50,8 @@ except ImportError:  # pragma: no cover - numba is a dependency; kept optional a
     numba = None  # type: ignore[assignment]
 
 TASK_CODES = {CartPoleKernel: 0, MountainCarKernel: 1, AcrobotKernel: 2}
+# the most (path, step) entries kept for shared paths (about 100 MB on Acrobot-v1)
+MAX_PATH_STEPS = 4_000_000
 TWO = 2.0  # the exponent of pow, passed at run time (see the module docstring)
 TWO_52 = 4503599627370496.0  # 2**52: the unit times this is p where p is a power of two
 # p * ULP_PROBE lies strictly between half a unit in the last place of p and one and a
@@ -217,47 +219,96 @@ def _decide(p, obs, dims, greater, thresholds, n_preds, n_rules):
 
 @_njit
 def _rollout(
-    task, start, first_obs, n_ep, dims, greater, thresholds, n_preds, n_rules, values,
-    max_steps, details, lengths, terminated, state_sum, state_min, state_max, counts, two,
+    task, start, first_obs, n_ep, dims, greater, thresholds, n_preds, n_rules, values, chosen,
+    reference, slot, max_steps, details, lengths, terminated, state_sum, state_min, state_max,
+    counts, two, path_s, path_obs, path_act, path_sum, path_min, path_max,
 ):
-    """Every (policy, episode) item in turn, to its end; writes the output arrays."""
+    """Every (policy, episode) item, episode by episode, to its end; writes the outputs.
+
+    A policy with a ``reference`` (an earlier policy, ``-1``: none) first walks that
+    policy's recorded path of the episode, deciding at each state: while it picks the
+    same actions it is on the same path (the tasks are deterministic), so it takes the
+    path's steps without stepping the physics, and from the first state where it picks
+    another action it steps on from there. A policy with a ``slot`` (``-1``: none)
+    records its path there, its states and actions and, with ``details``, its statistics
+    before each step.
+    """
     d = first_obs.shape[0]
+    n_pol = reference.shape[0]
     s = np.empty(start.shape[0])
     obs = np.empty(d, np.float32)
     work = np.empty((5, 4))  # scratch rows of an Acrobot step
-    for item in range(lengths.shape[0]):
-        p, e = item // n_ep, item % n_ep
-        s[:] = start[:, e]
-        obs[:] = first_obs[:, e]
-        steps, term = 0, False
-        while steps < max_steps and not term:
-            r = _decide(p, obs, dims, greater, thresholds, n_preds, n_rules)
-            if details:
-                for i in range(d):
-                    state_sum[item, i] += obs[i]
-                    state_min[item, i] = min(state_min[item, i], obs[i])
-                    state_max[item, i] = max(state_max[item, i], obs[i])
-                counts[p, r] += 1
-            a = values[p, r]
-            # _step's dispatch, written out: calling _step (even inlined) made an Acrobot
-            # step 5-9 % slower here (2-core Xeon, 10 x 1,000 episodes of one policy)
-            if task == 0:
-                term = _cartpole_step(s, a, obs)
-            elif task == 1:
-                term = _mountain_car_step(s, a, obs)
+    for e in range(n_ep):
+        for p in range(n_pol):
+            item = p * n_ep + e
+            steps, term = 0, False
+            q, k = reference[p], slot[p]
+            if q >= 0:
+                j, done = slot[q], q * n_ep + e
+                n_path = lengths[done]
+                while steps < n_path:
+                    r = _decide(p, path_obs[j, steps], dims, greater, thresholds, n_preds, n_rules)
+                    if chosen[p, r] != path_act[j, steps]:
+                        break
+                    if details:
+                        counts[p, r] += 1
+                    steps += 1
+                if steps == n_path:  # the reference's path to its end
+                    lengths[item], terminated[item] = n_path, terminated[done]
+                    if details:
+                        state_sum[item] = state_sum[done]
+                        state_min[item] = state_min[done]
+                        state_max[item] = state_max[done]
+                    continue
+                s[:] = path_s[j, steps]  # where it turns away: on from that state
+                obs[:] = path_obs[j, steps]
+                if details:
+                    state_sum[item] = path_sum[j, steps]
+                    state_min[item] = path_min[j, steps]
+                    state_max[item] = path_max[j, steps]
             else:
-                term = _acrobot_step(s, a, obs, work, two)
-            steps += 1
-        lengths[item] = steps
-        terminated[item] = term
+                s[:] = start[:, e]
+                obs[:] = first_obs[:, e]
+            while steps < max_steps and not term:
+                r = _decide(p, obs, dims, greater, thresholds, n_preds, n_rules)
+                if k >= 0:
+                    path_s[k, steps] = s
+                    path_obs[k, steps] = obs
+                    path_act[k, steps] = chosen[p, r]
+                    if details:
+                        path_sum[k, steps] = state_sum[item]
+                        path_min[k, steps] = state_min[item]
+                        path_max[k, steps] = state_max[item]
+                if details:
+                    for i in range(d):
+                        state_sum[item, i] += obs[i]
+                        state_min[item, i] = min(state_min[item, i], obs[i])
+                        state_max[item, i] = max(state_max[item, i], obs[i])
+                    counts[p, r] += 1
+                a = values[p, r]
+                # _step's dispatch, written out: calling _step (even inlined) made an
+                # Acrobot step 5-9 % slower here (2-core Xeon, 10 x 1,000 episodes of one
+                # policy)
+                if task == 0:
+                    term = _cartpole_step(s, a, obs)
+                elif task == 1:
+                    term = _mountain_car_step(s, a, obs)
+                else:
+                    term = _acrobot_step(s, a, obs, work, two)
+                steps += 1
+            lengths[item] = steps
+            terminated[item] = term
 
 
 def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_steps: int,
-                *, details: bool = False):
+                *, details: bool = False, references=None):
     """Run every policy on every seed's episode with the compiled kernel of ``kernel_cls``.
 
     Same arguments and result as :func:`~basil_gp.engine.numpy_kernels.rollout_native` (no
-    ``capacity``: nothing is batched).
+    ``capacity``: nothing is batched), and ``references``: for each policy, an earlier
+    one whose path through each episode it follows without stepping the physics while it
+    picks the same actions (``-1``: none; see :func:`shared_paths`). The results are the
+    same with or without them.
 
     Example:
         >>> from basil_gp.language.policy import Policy, Predicate, Rule
@@ -271,7 +322,8 @@ def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max
     raw, first_obs = start_states(task_id, seeds)
     start = np.ascontiguousarray(kernel_cls.load(raw))
     r_max = compiled.max_rules
-    values = kernel_cls.action_values()[compiled.action_table()].astype(np.float64)
+    chosen = compiled.action_table().astype(np.intp)
+    values = kernel_cls.action_values()[chosen].astype(np.float64)
     n_preds = compiled.predicate_mask.sum(axis=2).astype(np.intp)
     lengths = np.zeros(total, np.int64)
     terminated = np.zeros(total, bool)
@@ -280,12 +332,25 @@ def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max
     state_min = np.full((rows, d), np.inf, np.float32)
     state_max = np.full((rows, d), -np.inf, np.float32)
     counts = np.zeros((n_pol if details else 0, r_max + 1), np.int64)
+    reference, slot = shared_paths(references, n_pol)
+    n_paths = int(slot.max(initial=-1)) + 1
+    if n_paths * max_steps > MAX_PATH_STEPS:  # paths too long to keep: no sharing
+        reference[:], slot[:], n_paths = -1, -1, 0
+    length = max_steps if n_paths else 0
+    n_stats = n_paths if details else 0  # the statistics before each step
+    path_s = np.empty((n_paths, length, start.shape[0]))
+    path_obs = np.empty((n_paths, length, d), np.float32)
+    path_act = np.empty((n_paths, length), np.intp)
+    path_sum = np.empty((n_stats, length, d))
+    path_min = np.empty((n_stats, length, d), np.float32)
+    path_max = np.empty((n_stats, length, d), np.float32)
     if total:
         _rollout(
             TASK_CODES[kernel_cls], start, np.ascontiguousarray(first_obs, np.float32), n_ep,
             compiled.dims, compiled.is_greater, compiled.thresholds, n_preds,
-            compiled.n_rules.astype(np.intp), values, max_steps, details, lengths,
-            terminated, state_sum, state_min, state_max, counts, TWO,
+            compiled.n_rules.astype(np.intp), values, chosen, reference, slot, max_steps,
+            details, lengths, terminated, state_sum, state_min, state_max, counts, TWO,
+            path_s, path_obs, path_act, path_sum, path_min, path_max,
         )
     shape = (n_pol, n_ep)
     out = Rollout(returns=kernel_cls.returns(lengths, terminated).reshape(shape),
@@ -296,6 +361,24 @@ def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max
         out.state_max = state_max.reshape(shape + (d,))
         out.rule_counts = counts
     return out
+
+
+def shared_paths(references, n_policies: int) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel's ``reference`` and ``slot`` arrays: each policy's reference
+    (:func:`~basil_gp.engine.arrays.followed_references`) and, for a referenced policy,
+    the slot its path is recorded in (numbered from 0; ``-1``: none).
+
+    Example:
+        >>> reference, slot = shared_paths([-1, 0, 0, 1, 5], 5)
+        >>> reference.tolist(), slot.tolist()
+        ([-1, -1, 0, 1, -1], [0, 1, -1, -1, -1])
+    """
+    reference = followed_references(references, n_policies)
+    referenced = np.zeros(n_policies, bool)
+    referenced[reference[reference >= 0]] = True
+    slot = np.full(n_policies, -1, np.intp)
+    slot[referenced] = np.arange(int(referenced.sum()))
+    return reference, slot
 
 
 @_njit

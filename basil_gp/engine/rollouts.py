@@ -66,6 +66,7 @@ def evaluate(
     details: Literal[False] = ...,
     backend: str = "auto",
     max_steps: int | None = None,
+    references: Sequence[int] | None = None,
 ) -> np.ndarray: ...
 
 
@@ -81,6 +82,7 @@ def evaluate(
     details: Literal[True],
     backend: str = "auto",
     max_steps: int | None = None,
+    references: Sequence[int] | None = None,
 ) -> Evaluation: ...
 
 
@@ -96,6 +98,7 @@ def evaluate(
     details: bool = ...,
     backend: str = "auto",
     max_steps: int | None = None,
+    references: Sequence[int] | None = None,
 ) -> np.ndarray | Evaluation: ...
 
 
@@ -110,6 +113,7 @@ def evaluate(
     details: bool = False,
     backend: str = "auto",
     max_steps: int | None = None,
+    references: Sequence[int] | None = None,
 ) -> np.ndarray | Evaluation:
     """Undiscounted returns ``[P, E]`` of every policy on the same ``E`` episodes.
 
@@ -138,6 +142,13 @@ def evaluate(
         max_steps: the episodes' time limit (default: the task's own): an episode still
             running then is truncated, as by Gymnasium's ``TimeLimit`` wrapper
             (``gymnasium.make(id, max_episode_steps=max_steps)``).
+        references: for each policy, the index of an earlier one it may act like (its
+            parent, say; ``-1``: none). On the compiled kernels a policy follows its
+            reference's path through each episode without stepping the physics while
+            it picks the same actions, and steps on from where it picks another; on
+            Gymnasium's envs an episode where it picks the reference's action at every
+            state is not run again. The results are the same, found in fewer steps
+            where policies are alike (the tasks are deterministic once reset).
 
     Raises:
         TaskError: an unknown id or unsupported spaces.
@@ -171,6 +182,9 @@ def evaluate(
     max_steps = limit if max_steps is None else check_int(max_steps, "max_steps")
     if max_batch is not None:
         check_int(max_batch, "max_batch")
+    if references is not None and len(references) != len(policies):
+        raise ValueError(f"references must have one entry per policy ({len(policies)}), "
+                         f"got {len(references)}")
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
     compiled = compile_policies(policies)
@@ -179,7 +193,8 @@ def evaluate(
         if backend != "numpy" and _compiled_ready(backend):
             from .numba_kernels import rollout_jit
 
-            run = rollout_jit(kernel, compiled, spec.id, seeds, max_steps, details=details)
+            run = rollout_jit(kernel, compiled, spec.id, seeds, max_steps, details=details,
+                              references=references)
         else:
             run = rollout_native(
                 kernel, compiled, spec.id, seeds, max_steps,
@@ -188,7 +203,7 @@ def evaluate(
     else:
         run = rollout_generic(
             compiled, spec, seeds, max_steps, n_envs=max_batch or GENERIC_BATCH,
-            details=details,
+            details=details, references=references,
         )
     if not details:
         return run.returns

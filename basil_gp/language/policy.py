@@ -145,7 +145,8 @@ class Policy(list):
 
     Set only where they apply, never by the constructor: an archive's elite has its
     ``cell`` and ``descriptor``; a chosen policy its ``validation`` mean and a held-out
-    ``test`` (``{"mean": ..., "std": ...}``).
+    ``test`` (``{"mean": ..., "std": ...}``); a child of a generation its ``parent``,
+    the index in its population of the elite it was bred from (``None`` for the elites).
 
     Example:
         >>> p = Policy([Rule((Predicate(2, ">", -0.02),), 1)], fallback=0)
@@ -160,6 +161,7 @@ class Policy(list):
     descriptor: tuple[float, ...]
     validation: float
     test: dict[str, float]
+    parent: int | None
 
     def __init__(self, rules: Iterable[Rule] = (), fallback: int = 0):
         super().__init__(rules)

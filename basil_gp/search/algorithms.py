@@ -321,18 +321,28 @@ def basil(
 
 
 def _breed(toolbox: BasilToolbox, elites, size: int, cxpb: float, mutpb: float):
-    """P' ← elites, then children of random elite pairs until |P'| = N."""
+    """P' ← elites, then children of random elite pairs until |P'| = N; each child's
+    ``parent`` is the index in P' of the elite its first rule comes from (the first
+    parent where neither's is), so that its episodes can follow that elite's paths
+    (:func:`basil_gp.evaluate`'s ``references``)."""
     rng = toolbox.rng
     offspring = [toolbox.clone(e) for e in elites]
+    index = {id(e): i for i, e in enumerate(elites)}
+    for elite in offspring:
+        elite.parent = None
     while len(offspring) < size:
         parent1, parent2 = rng.choice(elites), rng.choice(elites)
         if rng.random() < cxpb:
             child, _ = toolbox.mate(toolbox.clone(parent1), toolbox.clone(parent2))
+            if child[:1] != parent1[:1] and child[:1] == parent2[:1]:
+                parent1 = parent2  # cut before the first rule: all of it is parent2's
         else:
-            child = toolbox.clone(rng.choice((parent1, parent2)))
+            parent1 = rng.choice((parent1, parent2))
+            child = toolbox.clone(parent1)
         if rng.random() < mutpb:
             (child,) = toolbox.mutate(child)
         del child.fitness.values
+        child.parent = index[id(parent1)]  # its copy in P' is at the same index
         offspring.append(child)
     return offspring
 

@@ -391,7 +391,8 @@ def _race(pool, seeds, toolbox, significance: float, stages=RACE, halving: int =
     ``stages[0]`` of ``seeds``, the better ``1 / halving`` go on to ``stages[1]``, and
     so on. Where no finalist is significantly better after the last stage, the
     finalists whose paired gain is still above 0 run on to each of ``extend`` (more
-    of ``seeds``) in turn, until one is.
+    of ``seeds``) in turn, until one is. Every proposal follows ``pool[0]``'s path
+    through an episode while it acts alike (:func:`basil_gp.evaluate`'s ``references``).
 
     Returns:
         ``(index, bound, returns)``: the finalist whose paired gain in fitness over
@@ -408,7 +409,8 @@ def _race(pool, seeds, toolbox, significance: float, stages=RACE, halving: int =
         """Keep ``rows`` (0, the policy, first) of ``alive`` and run them to ``upto``."""
         nonlocal alive, returns, done
         alive, returns = [alive[i] for i in rows], returns[rows]
-        more, _ = evaluator.returns([pool[j] for j in alive], seeds[done:upto], map=toolbox.map)
+        more, _ = evaluator.returns([pool[j] for j in alive], seeds[done:upto], map=toolbox.map,
+                                    references=[-1] + [0] * (len(alive) - 1))
         returns, done = np.concatenate([returns, more], axis=1), upto
 
     for stage, upto in enumerate(stages):

@@ -137,7 +137,7 @@ test_seeds.__test__ = False  # type: ignore[attr-defined]  # not a pytest test
 def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
     """Evaluate one chunk: ``(task, policies, seeds, behaviour, max_batch, max_steps)``
     (``max_steps``: the episodes' time limit, ``None`` for the task's own), optionally
-    followed by the ``backend`` of :func:`~basil_gp.evaluate`.
+    followed by the ``backend`` and the ``references`` of :func:`~basil_gp.evaluate`.
 
     Returns the returns ``[P, E]`` and, when asked for, the mean of each state variable
     over every visited state ``[P, D]``. A module-level function, so it pickles.
@@ -155,15 +155,25 @@ def rollout_chunk(job: tuple) -> tuple[np.ndarray, np.ndarray | None]:
     """
     from ..engine import evaluate
 
-    task, policies, seeds, behaviour, max_batch, max_steps, *backend = job
-    run = dict(seeds=seeds, max_batch=max_batch, max_steps=max_steps,
-               backend=backend[0] if backend else "auto")
+    task, policies, seeds, behaviour, max_batch, max_steps, *rest = job
+    backend = rest[0] if rest else "auto"
+    references = rest[1] if len(rest) > 1 else None
+    run = dict(seeds=seeds, max_batch=max_batch, max_steps=max_steps, backend=backend,
+               references=references)
     if not behaviour:
         return evaluate(policies, task, **run), None
     details = evaluate(policies, task, **run, details=True)
     weights = details.lengths[:, :, None]
     visited = np.maximum(details.lengths.sum(axis=1), 1)[:, None]
     return details.returns, (details.state_mean * weights).sum(axis=1) / visited
+
+
+def _local(references: Sequence[int] | None, first: int, n: int) -> list[int] | None:
+    """``references`` of the chunk of ``n`` policies from ``first`` on, as indices into
+    it (``-1`` where a policy's reference lies outside the chunk)."""
+    if references is None:
+        return None
+    return [r - first if first <= r < first + n else -1 for r in references[first:first + n]]
 
 
 def distinct_fittest(ranked: Sequence[Policy], k: int) -> list[Policy]:
@@ -278,14 +288,16 @@ class Evaluator:
         map: Callable = map,
         behaviour: bool | None = None,
         max_steps: int | None = None,
+        references: Sequence[int] | None = None,
     ):
         """Returns ``[P, E]`` and behaviours (or ``None``), chunked through ``map``.
 
         ``behaviour`` overrides the evaluator's own setting for this call; ``max_steps``
-        is the episodes' time limit (``None``: the task's own). Where the policies make
-        fewer chunks than ``jobs`` (a race of a few policies, a validation of one), the
-        episodes are split too, so that every worker has some; the returns are the
-        same either way.
+        is the episodes' time limit (``None``: the task's own); ``references`` are
+        :func:`~basil_gp.evaluate`'s (within a chunk; one in another chunk is dropped).
+        Where the policies make fewer chunks than ``jobs`` (a race of a few policies, a
+        validation of one), the episodes are split too, so that every worker has some;
+        the returns are the same either way.
         """
         behaviour = self.behaviour if behaviour is None else behaviour
         plain = [Policy(p, p.fallback) for p in policies]  # no fitness travels to workers
@@ -299,8 +311,9 @@ class Evaluator:
             parts = max(1, min(len(seeds), -(-self.jobs // len(groups))))
         episode_parts = np.array_split(seeds, parts)
         jobs = [
-            (self.task, group, part, behaviour, self.max_batch, max_steps, self.backend)
-            for group in groups
+            (self.task, group, part, behaviour, self.max_batch, max_steps, self.backend,
+             _local(references, g * size, len(group)))
+            for g, group in enumerate(groups)
             for part in episode_parts
         ]
         results = list(map(rollout_chunk, jobs))
@@ -320,6 +333,7 @@ class Evaluator:
         map: Callable = map,
         merge: bool = True,
         signatures: bool = False,
+        references: Sequence[int] | None = None,
     ) -> int:
         """Evaluate ``population`` on ``seeds`` (episodes cut at ``horizon``) in place;
         returns how many were evaluated.
@@ -327,13 +341,14 @@ class Evaluator:
         With ``merge``, a policy that already has a valid fitness (an elite carried over)
         adds the new episodes to its old ones, so its estimate sharpens every generation.
         With ``signatures``, each policy's ``signature`` becomes the
-        :func:`episode_signature` of these episodes.
+        :func:`episode_signature` of these episodes. ``references`` (say, each child's
+        parent) are :func:`~basil_gp.evaluate`'s: the same fitness, found faster.
         """
         if not population:
             return 0
         returns, states = self.returns(
             population, seeds, map=map, behaviour=self.behaviour or signatures,
-            max_steps=self.horizon,
+            max_steps=self.horizon, references=references,
         )
         digests = _signatures(seeds, returns, states) if signatures else None
         totals = returns.sum(axis=1)  # row by row, as each row's own sum adds (the same bits)

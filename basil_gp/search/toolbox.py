@@ -317,12 +317,34 @@ def _evaluate_generation(population: Sequence[Policy], generation: int, *, toolb
     and an elite's estimate sharpens fastest where it matters."""
     cfg = toolbox.config
     seeds = search_seeds(toolbox.seed, generation, cfg["episodes"])
-    n = toolbox.evaluator(population, seeds, map=toolbox.map, signatures=True)
+    parents = [getattr(p, "parent", None) for p in population]
+    references = [-1 if i is None else i for i in parents]
+    n = toolbox.evaluator(population, seeds, map=toolbox.map, signatures=True,
+                          references=references)
     if not cfg["confirm"] or not population:
         return n
-    ranked = sorted(population, key=lambda p: p.fitness.values[0], reverse=True)
+    fittest = sorted(range(len(population)), key=lambda i: population[i].fitness.values[0],
+                     reverse=True)[: cfg["confirm"]]
     extra = confirm_seeds(toolbox.seed, generation, cfg["confirm_episodes"], exclude=seeds)
-    return n + toolbox.evaluator(ranked[: cfg["confirm"]], extra, map=toolbox.map)
+    order, shared = _parents_first(fittest, references)
+    return n + toolbox.evaluator([population[i] for i in order], extra, map=toolbox.map,
+                                 references=shared)
+
+
+def _parents_first(chosen: Sequence[int], references: Sequence[int]):
+    """``chosen`` (indices into a population), those that are the reference of another
+    of them first, and each one's reference as a place in that order (``-1``: none among
+    them). The order changes no fitness; it lets a child follow its parent's paths.
+
+    Example:
+        >>> _parents_first([5, 2, 7], [-1, -1, -1, -1, -1, 7, -1, -1])
+        ([7, 5, 2], [-1, 0, -1])
+    """
+    among = set(chosen)
+    parents = {references[i] for i in chosen if references[i] in among}
+    order = [i for i in chosen if i in parents] + [i for i in chosen if i not in parents]
+    place = {i: k for k, i in enumerate(order)}
+    return order, [place.get(references[i], -1) for i in order]
 
 
 def _improve_one(policy: Policy, generation: int, *, toolbox, rounds: int = 1):
