@@ -158,6 +158,27 @@ def test_children_following_their_parents_paths_get_the_same_results(task, backe
     assert same.any() and not same.all()
 
 
+@pytest.mark.parametrize("task", sorted(HAND))
+def test_a_policy_run_alone_after_another_gets_its_own_returns(task):
+    """A validation follows the last lone policy's paths on the same episodes: one policy
+    after another, on two episode lists and two time limits in turn, each gets exactly
+    what the whole population's run gives it."""
+    from basil_gp.engine.numba_kernels import LONE_EPISODES
+
+    policies, _ = parents_and_children(task, 4, 16, seed=8)
+    engine.starts.forget()
+    lists = [list(range(900, 900 + LONE_EPISODES)), list(range(50, 50 + LONE_EPISODES))]
+    limits = [None, 120]
+    want = {(i, j): evaluate(policies, task, seeds=seeds, max_steps=limit)
+            for i, seeds in enumerate(lists) for j, limit in enumerate(limits)}
+    for n, p in enumerate(policies):
+        i, j = n % 2, (n // 2) % 2
+        got = evaluate([p], task, seeds=lists[i], max_steps=limits[j])
+        assert np.array_equal(got[0], want[i, j][n]), n
+        again = evaluate([p], task, seeds=lists[i], max_steps=limits[j])  # its own paths
+        assert np.array_equal(again[0], want[i, j][n]), n
+
+
 def test_references_that_cannot_be_followed_are_ignored():
     policies = HAND["CartPole-v1"] * 2
     want = evaluate(policies, "CartPole-v1", seeds=[1, 2])

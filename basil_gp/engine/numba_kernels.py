@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import math
 import platform
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,10 @@ except ImportError:  # pragma: no cover - numba is a dependency; kept optional a
 TASK_CODES = {CartPoleKernel: 0, MountainCarKernel: 1, AcrobotKernel: 2}
 # the most (path, step) entries kept for shared paths (about 100 MB on Acrobot-v1)
 MAX_PATH_STEPS = 4_000_000
+# a policy run alone (a validation) on this many episodes or more keeps its paths for the
+# next one, where their steps at the time limit fit LONE_STEPS (about 100 MB on Acrobot-v1)
+LONE_EPISODES = 100
+LONE_STEPS = 1_500_000
 TWO = 2.0  # the exponent of pow, passed at run time (see the module docstring)
 TWO_52 = 4503599627370496.0  # 2**52: the unit times this is p where p is a power of two
 # p * ULP_PROBE lies strictly between half a unit in the last place of p and one and a
@@ -300,6 +305,116 @@ def _rollout(
             terminated[item] = term
 
 
+@_njit
+def _rollout_alone(
+    task, start, first_obs, dims, greater, thresholds, n_preds, n_rules, values, chosen,
+    max_steps, lengths, terminated, two, old_at, old_s, old_obs, old_act, old_term, new_at,
+    new_s, new_obs, new_act,
+):
+    """One policy on every episode, along the paths another policy took there (``old_*``,
+    episode ``e``'s steps from ``old_at[e]`` to ``old_at[e + 1]``; none where ``old_at`` is
+    empty) while it picks the same actions, stepping on from where it picks another;
+    records its own paths in ``new_*`` and returns their total length."""
+    d = first_obs.shape[0]
+    s = np.empty(start.shape[0])
+    obs = np.empty(d, np.float32)
+    work = np.empty((5, 4))  # scratch rows of an Acrobot step
+    at = 0
+    for e in range(start.shape[1]):
+        new_at[e] = at
+        steps, term = 0, False
+        if old_at.shape[0]:
+            o, n_path = old_at[e], old_at[e + 1] - old_at[e]
+            while steps < n_path:
+                r = _decide(0, old_obs[o + steps], dims, greater, thresholds, n_preds, n_rules)
+                if chosen[0, r] != old_act[o + steps]:
+                    break
+                steps += 1
+            new_s[at : at + steps] = old_s[o : o + steps]
+            new_obs[at : at + steps] = old_obs[o : o + steps]
+            new_act[at : at + steps] = old_act[o : o + steps]
+            at += steps
+            if steps == n_path:  # the other policy's path to its end
+                lengths[e], terminated[e] = n_path, old_term[e]
+                continue
+            s[:] = old_s[o + steps]
+            obs[:] = old_obs[o + steps]
+        else:
+            s[:] = start[:, e]
+            obs[:] = first_obs[:, e]
+        while steps < max_steps and not term:
+            r = _decide(0, obs, dims, greater, thresholds, n_preds, n_rules)
+            new_s[at] = s
+            new_obs[at] = obs
+            new_act[at] = chosen[0, r]
+            at += 1
+            term = _step(task, s, values[0, r], obs, work, two)
+            steps += 1
+        lengths[e] = steps
+        terminated[e] = term
+    new_at[start.shape[1]] = at
+    return at
+
+
+@dataclass(frozen=True)
+class LonePaths:
+    """The paths one policy took through some episodes, kept for the next policy run
+    alone on them (:func:`rollout_jit`): per step the kernel state, the observation and
+    the action, episode ``e``'s from ``at[e]`` to ``at[e + 1]``, and how each ended."""
+
+    key: tuple
+    at: np.ndarray
+    s: np.ndarray
+    obs: np.ndarray
+    act: np.ndarray
+    terminated: np.ndarray
+
+
+# The last lone policy's paths (one task, time limit and episode list at a time): a
+# search validates one policy after another on the same episodes, most of them a few
+# edits apart, so each follows the last one's paths where it acts alike
+_last_alone: LonePaths | None = None
+
+
+def forget_paths() -> None:
+    """Drop the paths kept for the next policy run alone, as a fresh process has none."""
+    global _last_alone
+    _last_alone = None
+
+
+def _alone(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_steps: int,
+           start: np.ndarray, first_obs: np.ndarray) -> Rollout:
+    """:func:`rollout_jit` of one policy, along the last lone policy's paths on the same
+    episodes (the same returns, in fewer steps where the two act alike)."""
+    global _last_alone
+    n_ep, d = len(seeds), kernel_cls.obs_dim
+    seeds = np.ascontiguousarray(seeds, dtype=np.int64)
+    key = (kernel_cls, task_id, max_steps, seeds.tobytes())
+    old = _last_alone if _last_alone is not None and _last_alone.key == key else None
+    cap = n_ep * max_steps
+    new_at = np.empty(n_ep + 1, np.int64)
+    new_s = np.empty((cap, start.shape[0]))
+    new_obs = np.empty((cap, d), np.float32)
+    new_act = np.empty(cap, np.intp)
+    lengths = np.zeros(n_ep, np.int64)
+    terminated = np.zeros(n_ep, bool)
+    chosen = compiled.action_table().astype(np.intp)
+    empty = np.empty(0, np.int64)
+    used = _rollout_alone(
+        TASK_CODES[kernel_cls], start, first_obs, compiled.dims, compiled.is_greater,
+        compiled.thresholds, compiled.predicate_mask.sum(axis=2).astype(np.intp),
+        compiled.n_rules.astype(np.intp), kernel_cls.action_values()[chosen].astype(np.float64),
+        chosen, max_steps, lengths, terminated, TWO,
+        old.at if old else empty, old.s if old else new_s[:0], old.obs if old else new_obs[:0],
+        old.act if old else new_act[:0], old.terminated if old else terminated[:0],
+        new_at, new_s, new_obs, new_act,
+    )
+    _last_alone = LonePaths(key, new_at, new_s[:used].copy(), new_obs[:used].copy(),
+                            new_act[:used].copy(), terminated.copy())
+    return Rollout(returns=kernel_cls.returns(lengths, terminated).reshape(1, n_ep),
+                   lengths=lengths.reshape(1, n_ep))
+
+
 def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_steps: int,
                 *, details: bool = False, references=None):
     """Run every policy on every seed's episode with the compiled kernel of ``kernel_cls``.
@@ -321,6 +436,9 @@ def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max
     total, d = n_pol * n_ep, kernel_cls.obs_dim
     raw, first_obs = start_states(task_id, seeds)
     start = np.ascontiguousarray(kernel_cls.load(raw))
+    if n_pol == 1 and not details and LONE_EPISODES <= n_ep and total * max_steps <= LONE_STEPS:
+        return _alone(kernel_cls, compiled, task_id, seeds, max_steps, start,
+                      np.ascontiguousarray(first_obs, np.float32))
     r_max = compiled.max_rules
     chosen = compiled.action_table().astype(np.intp)
     values = kernel_cls.action_values()[chosen].astype(np.float64)

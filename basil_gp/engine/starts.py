@@ -61,9 +61,10 @@ def _stacked(task_id: str, seeds: tuple[int, ...]) -> tuple[np.ndarray, np.ndarr
 
 
 def forget() -> None:
-    """Drop every start state made so far, as a fresh process has none: a benchmark that
-    runs searches or evaluations one after another in one process calls it between them,
-    so each pays its own Gymnasium resets.
+    """Drop every start state made so far, and the paths the compiled kernels keep for
+    the next policy run alone, as a fresh process has none: a benchmark that runs
+    searches or evaluations one after another in one process calls it between them, so
+    each pays its own Gymnasium resets and steps.
 
     Example:
         >>> _ = start_states("CartPole-v1", [0])
@@ -71,5 +72,8 @@ def forget() -> None:
         >>> _start.cache_info().currsize, _stacked.cache_info().currsize
         (0, 0)
     """
+    from .numba_kernels import forget_paths
+
     _start.cache_clear()
     _stacked.cache_clear()
+    forget_paths()
