@@ -57,6 +57,10 @@ MAX_PATH_STEPS = 4_000_000
 # next one, where their steps at the time limit fit LONE_STEPS (about 100 MB on Acrobot-v1)
 LONE_EPISODES = 100
 LONE_STEPS = 1_500_000
+# ... on the kernels whose step costs well above a decision: CartPole-v1's and
+# MountainCar-v0's cost about what one does, so following saved nothing there and
+# recording cost more (CartPole-v1 searched in a median 0.27 s against 0.15 s)
+FOLLOW_ALONE = frozenset({AcrobotKernel})
 TWO = 2.0  # the exponent of pow, passed at run time (see the module docstring)
 TWO_52 = 4503599627370496.0  # 2**52: the unit times this is p where p is a power of two
 # p * ULP_PROBE lies strictly between half a unit in the last place of p and one and a
@@ -360,7 +364,9 @@ def _rollout_alone(
 class LonePaths:
     """The paths one policy took through some episodes, kept for the next policy run
     alone on them (:func:`rollout_jit`): per step the kernel state, the observation and
-    the action, episode ``e``'s from ``at[e]`` to ``at[e + 1]``, and how each ended."""
+    the action, episode ``e``'s from ``at[e]`` to ``at[e + 1]``, and how each ended. The
+    arrays have room for every episode to run to the time limit; only the pages the
+    steps wrote are memory."""
 
     key: tuple
     at: np.ndarray
@@ -370,48 +376,50 @@ class LonePaths:
     terminated: np.ndarray
 
 
-# The last lone policy's paths (one task, time limit and episode list at a time): a
-# search validates one policy after another on the same episodes, most of them a few
-# edits apart, so each follows the last one's paths where it acts alike
+# The last lone policy's paths (one task, time limit and episode list at a time), and
+# the arrays of the paths before, which the next one writes its own into: a search
+# validates one policy after another on the same episodes, most of them a few edits
+# apart, so each follows the last one's paths where it acts alike
 _last_alone: LonePaths | None = None
+_spare: LonePaths | None = None
 
 
 def forget_paths() -> None:
     """Drop the paths kept for the next policy run alone, as a fresh process has none."""
-    global _last_alone
-    _last_alone = None
+    global _last_alone, _spare
+    _last_alone = _spare = None
 
 
 def _alone(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_steps: int,
            start: np.ndarray, first_obs: np.ndarray) -> Rollout:
     """:func:`rollout_jit` of one policy, along the last lone policy's paths on the same
     episodes (the same returns, in fewer steps where the two act alike)."""
-    global _last_alone
+    global _last_alone, _spare
     n_ep, d = len(seeds), kernel_cls.obs_dim
     seeds = np.ascontiguousarray(seeds, dtype=np.int64)
     key = (kernel_cls, task_id, max_steps, seeds.tobytes())
     old = _last_alone if _last_alone is not None and _last_alone.key == key else None
-    cap = n_ep * max_steps
-    new_at = np.empty(n_ep + 1, np.int64)
-    new_s = np.empty((cap, start.shape[0]))
-    new_obs = np.empty((cap, d), np.float32)
-    new_act = np.empty(cap, np.intp)
+    new = _spare if old is not None and _spare is not None and _spare.key == key else None
+    if new is None:
+        cap = n_ep * max_steps
+        new = LonePaths(key, np.empty(n_ep + 1, np.int64), np.empty((cap, start.shape[0])),
+                        np.empty((cap, d), np.float32), np.empty(cap, np.intp),
+                        np.empty(n_ep, bool))
     lengths = np.zeros(n_ep, np.int64)
-    terminated = np.zeros(n_ep, bool)
     chosen = compiled.action_table().astype(np.intp)
-    empty = np.empty(0, np.int64)
-    used = _rollout_alone(
+    none = LonePaths(key, np.empty(0, np.int64), new.s[:0], new.obs[:0], new.act[:0],
+                     new.terminated[:0])
+    follow = old or none
+    _rollout_alone(
         TASK_CODES[kernel_cls], start, first_obs, compiled.dims, compiled.is_greater,
         compiled.thresholds, compiled.predicate_mask.sum(axis=2).astype(np.intp),
         compiled.n_rules.astype(np.intp), kernel_cls.action_values()[chosen].astype(np.float64),
-        chosen, max_steps, lengths, terminated, TWO,
-        old.at if old else empty, old.s if old else new_s[:0], old.obs if old else new_obs[:0],
-        old.act if old else new_act[:0], old.terminated if old else terminated[:0],
-        new_at, new_s, new_obs, new_act,
+        chosen, max_steps, lengths, new.terminated, TWO,
+        follow.at, follow.s, follow.obs, follow.act, follow.terminated,
+        new.at, new.s, new.obs, new.act,
     )
-    _last_alone = LonePaths(key, new_at, new_s[:used].copy(), new_obs[:used].copy(),
-                            new_act[:used].copy(), terminated.copy())
-    return Rollout(returns=kernel_cls.returns(lengths, terminated).reshape(1, n_ep),
+    _last_alone, _spare = new, old
+    return Rollout(returns=kernel_cls.returns(lengths, new.terminated).reshape(1, n_ep),
                    lengths=lengths.reshape(1, n_ep))
 
 
@@ -436,7 +444,8 @@ def rollout_jit(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max
     total, d = n_pol * n_ep, kernel_cls.obs_dim
     raw, first_obs = start_states(task_id, seeds)
     start = np.ascontiguousarray(kernel_cls.load(raw))
-    if n_pol == 1 and not details and LONE_EPISODES <= n_ep and total * max_steps <= LONE_STEPS:
+    if (kernel_cls in FOLLOW_ALONE and n_pol == 1 and not details and LONE_EPISODES <= n_ep
+            and total * max_steps <= LONE_STEPS):
         return _alone(kernel_cls, compiled, task_id, seeds, max_steps, start,
                       np.ascontiguousarray(first_obs, np.float32))
     r_max = compiled.max_rules
