@@ -30,6 +30,7 @@ from __future__ import annotations
 import functools
 import math
 import platform
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,10 +52,11 @@ except ImportError:  # pragma: no cover - numba is a dependency; kept optional a
     numba = None  # type: ignore[assignment]
 
 TASK_CODES = {CartPoleKernel: 0, MountainCarKernel: 1, AcrobotKernel: 2}
-# the most (path, step) entries kept for shared paths (about 100 MB on Acrobot-v1)
-MAX_PATH_STEPS = 4_000_000
+# the most (path, step) entries a call keeps for shared paths (at most 160 bytes each)
+MAX_PATH_STEPS = 1_000_000
 # a policy run alone (a validation) on this many episodes or more keeps its paths for the
-# next one, where their steps at the time limit fit LONE_STEPS (about 100 MB on Acrobot-v1)
+# next one, where their steps at the time limit fit LONE_STEPS (64 bytes each on
+# Acrobot-v1, twice: the paths kept and the arrays the next ones are written into)
 LONE_EPISODES = 100
 LONE_STEPS = 1_500_000
 # ... on the kernels whose step costs well above a decision: CartPole-v1's and
@@ -352,7 +354,13 @@ def _rollout_alone(
             new_obs[at] = obs
             new_act[at] = chosen[0, r]
             at += 1
-            term = _step(task, s, values[0, r], obs, work, two)
+            a = values[0, r]
+            if task == 0:  # _step's dispatch, written out (see _rollout)
+                term = _cartpole_step(s, a, obs)
+            elif task == 1:
+                term = _mountain_car_step(s, a, obs)
+            else:
+                term = _acrobot_step(s, a, obs, work, two)
             steps += 1
         lengths[e] = steps
         terminated[e] = term
@@ -376,30 +384,29 @@ class LonePaths:
     terminated: np.ndarray
 
 
-# The last lone policy's paths (one task, time limit and episode list at a time), and
-# the arrays of the paths before, which the next one writes its own into: a search
-# validates one policy after another on the same episodes, most of them a few edits
-# apart, so each follows the last one's paths where it acts alike
-_last_alone: LonePaths | None = None
-_spare: LonePaths | None = None
+# Per thread, the last lone policy's paths (one task, time limit and episode list at a
+# time) as ``last``, and as ``spare`` the arrays of the paths before, which the next one
+# writes its own into: a search validates one policy after another on the same
+# episodes, most of them a few edits apart, so each follows the last one's paths where
+# it acts alike
+_alone_paths = threading.local()
 
 
 def forget_paths() -> None:
     """Drop the paths kept for the next policy run alone, as a fresh process has none."""
-    global _last_alone, _spare
-    _last_alone = _spare = None
+    _alone_paths.last = _alone_paths.spare = None
 
 
 def _alone(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_steps: int,
            start: np.ndarray, first_obs: np.ndarray) -> Rollout:
     """:func:`rollout_jit` of one policy, along the last lone policy's paths on the same
     episodes (the same returns, in fewer steps where the two act alike)."""
-    global _last_alone, _spare
     n_ep, d = len(seeds), kernel_cls.obs_dim
     seeds = np.ascontiguousarray(seeds, dtype=np.int64)
     key = (kernel_cls, task_id, max_steps, seeds.tobytes())
-    old = _last_alone if _last_alone is not None and _last_alone.key == key else None
-    new = _spare if old is not None and _spare is not None and _spare.key == key else None
+    last, spare = getattr(_alone_paths, "last", None), getattr(_alone_paths, "spare", None)
+    old = last if last is not None and last.key == key else None
+    new = spare if old is not None and spare is not None and spare.key == key else None
     if new is None:
         cap = n_ep * max_steps
         new = LonePaths(key, np.empty(n_ep + 1, np.int64), np.empty((cap, start.shape[0])),
@@ -418,7 +425,7 @@ def _alone(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_step
         follow.at, follow.s, follow.obs, follow.act, follow.terminated,
         new.at, new.s, new.obs, new.act,
     )
-    _last_alone, _spare = new, old
+    _alone_paths.last, _alone_paths.spare = new, old
     return Rollout(returns=kernel_cls.returns(lengths, new.terminated).reshape(1, n_ep),
                    lengths=lengths.reshape(1, n_ep))
 
