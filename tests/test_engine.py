@@ -159,24 +159,26 @@ def test_children_following_their_parents_paths_get_the_same_results(task, backe
 
 
 @pytest.mark.parametrize("task", sorted(HAND))
-def test_a_policy_run_alone_after_another_gets_its_own_returns(task):
+def test_a_policy_run_alone_after_another_gets_its_own_returns(task, monkeypatch):
     """A validation follows the last lone policy's paths on the same episodes: one policy
-    after another, on two episode lists and two time limits in turn, each gets exactly
-    what the whole population's run gives it."""
-    from basil_gp.engine.numba_kernels import LONE_EPISODES
+    after another on one episode list and time limit, then on the next, each gets
+    exactly what the whole population's run gives it (every kernel, though only
+    Acrobot-v1's keeps the paths by default)."""
+    from basil_gp.engine import numba_kernels
 
+    monkeypatch.setattr(numba_kernels, "FOLLOW_ALONE", frozenset(numba_kernels.TASK_CODES))
     policies, _ = parents_and_children(task, 4, 16, seed=8)
     engine.starts.forget()
-    lists = [list(range(900, 900 + LONE_EPISODES)), list(range(50, 50 + LONE_EPISODES))]
-    limits = [None, 120]
-    want = {(i, j): evaluate(policies, task, seeds=seeds, max_steps=limit)
-            for i, seeds in enumerate(lists) for j, limit in enumerate(limits)}
-    for n, p in enumerate(policies):
-        i, j = n % 2, (n // 2) % 2
-        got = evaluate([p], task, seeds=lists[i], max_steps=limits[j])
-        assert np.array_equal(got[0], want[i, j][n]), n
-        again = evaluate([p], task, seeds=lists[i], max_steps=limits[j])  # its own paths
-        assert np.array_equal(again[0], want[i, j][n]), n
+    n = numba_kernels.LONE_EPISODES
+    for seeds, limit in ((range(900, 900 + n), None), (range(50, 50 + n), 120),
+                         (range(900, 900 + n), 120)):
+        want = evaluate(policies, task, seeds=list(seeds), max_steps=limit)
+        for i, p in enumerate(policies):
+            got = evaluate([p], task, seeds=list(seeds), max_steps=limit)
+            assert np.array_equal(got[0], want[i]), i
+        again = evaluate([p], task, seeds=list(seeds), max_steps=limit)  # its own paths
+        assert np.array_equal(again[0], want[-1])
+    assert numba_kernels._alone_paths.last is not None  # the paths were kept
 
 
 def test_references_that_cannot_be_followed_are_ignored():
