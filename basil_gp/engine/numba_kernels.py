@@ -414,9 +414,8 @@ def _alone(kernel_cls, compiled: CompiledPolicies, task_id: str, seeds, max_step
                         np.empty(n_ep, bool))
     lengths = np.zeros(n_ep, np.int64)
     chosen = compiled.action_table().astype(np.intp)
-    none = LonePaths(key, np.empty(0, np.int64), new.s[:0], new.obs[:0], new.act[:0],
-                     new.terminated[:0])
-    follow = old or none
+    follow = old or LonePaths(key, np.empty(0, np.int64), new.s[:0], new.obs[:0],
+                              new.act[:0], new.terminated[:0])  # nothing to follow
     _rollout_alone(
         TASK_CODES[kernel_cls], start, first_obs, compiled.dims, compiled.is_greater,
         compiled.thresholds, compiled.predicate_mask.sum(axis=2).astype(np.intp),
