@@ -355,7 +355,10 @@ def _rollout_alone(
             new_act[at] = chosen[0, r]
             at += 1
             a = values[0, r]
-            if task == 0:  # _step's dispatch, written out (see _rollout)
+            # _step's dispatch, written out as in _rollout: calling _step, or the same
+            # function compiled with inline="always", made a validation of one Acrobot-v1
+            # policy on 3,000 episodes 10-15 % slower (95-99 ms against 86 ms, AMD EPYC)
+            if task == 0:
                 term = _cartpole_step(s, a, obs)
             elif task == 1:
                 term = _mountain_car_step(s, a, obs)
