@@ -182,6 +182,25 @@ def test_each_child_names_the_elite_its_first_rules_come_from():
     assert sum(child == offspring[child.parent] for child in children) > 10  # copies
 
 
+def test_a_checkpointed_population_keeps_each_childs_parent():
+    from basil_gp.app import checkpoint
+
+    tb = bg.make_toolbox("CartPole-v1", seed=4, max_rules=4)
+    elites = tb.population(n=6)
+    tb.evaluate_population(elites, 1)
+    offspring = bg.algorithms._breed(tb, elites, 30, cxpb=0.5, mutpb=0.9)
+    archive = tb.archive()
+    archive.update(elites)
+    state = checkpoint.snapshot(config={}, generation=1, population=offspring,
+                                archive=archive, logbook=tools.Logbook(), rng=tb.rng,
+                                elapsed=0.0, cpu=0.0)
+    fresh = bg.make_toolbox("CartPole-v1", max_rules=4)
+    population, restored, _ = checkpoint.restore(state, fresh)
+    assert [p.parent for p in population] == [p.parent for p in offspring]
+    assert any(p.parent is not None for p in population)
+    assert all("parent" not in e.__dict__ for _, e in restored.items())  # the archive's: none
+
+
 @pytest.mark.parametrize("backend", ("auto", "gymnasium"))
 def test_children_following_their_parents_paths_change_no_run(backend, monkeypatch):
     """The search's references (children to parents, proposals to the policy raced)

@@ -98,6 +98,10 @@ _FIELDS: dict[str, Callable] = {
     "validation": _float,
     "test": _figures,
 }
+# A population's policies also keep the index of the elite each child was bred from
+# (algorithms._breed): a resumed generation's children follow their parents' paths, as
+# the uninterrupted run's do (the same results either way, in less time)
+_IN_POPULATION: dict[str, Callable] = {**_FIELDS, "parent": _optional(_int)}
 
 
 def _plain(value: Any) -> Any:
@@ -120,8 +124,9 @@ def policy_to_data(policy: Policy) -> dict:
     return data
 
 
-def policy_from_data(data: Any) -> Policy:
-    """The policy :func:`policy_to_data` described; :class:`CheckpointError` if invalid."""
+def policy_from_data(data: Any, fields: dict[str, Callable] = _FIELDS) -> Policy:
+    """The policy :func:`policy_to_data` described, with ``fields`` read back;
+    :class:`CheckpointError` if invalid."""
     if not isinstance(data, dict) or not isinstance(data.get("text"), str):
         raise CheckpointError("a policy entry needs its text")
     policy = parse(data["text"])
@@ -130,7 +135,7 @@ def policy_from_data(data: Any) -> Policy:
         raise CheckpointError(f"a fitness has one value, got {len(values)}")
     if values:
         policy.fitness.values = values
-    for name, read in _FIELDS.items():
+    for name, read in fields.items():
         if name in data:
             setattr(policy, name, read(data[name]))
     return policy
@@ -305,7 +310,8 @@ class Frozen:
         return {
             **self.head,
             "rng": _state_to_data(self.rng),
-            "population": [_policy_data(p, held) for p, held in self.population],
+            "population": [_policy_data(p, held, _IN_POPULATION)
+                           for p, held in self.population],
             "archive": {
                 **self.grid,
                 "elites": [_policy_data(elite, held) for _, elite, held in self.elites],
@@ -327,10 +333,10 @@ def _capture(policy: Policy) -> tuple:
     return tuple(policy.fitness.values), dict(policy.__dict__)
 
 
-def _policy_data(policy: Policy, held: tuple) -> dict:
+def _policy_data(policy: Policy, held: tuple, fields: dict[str, Callable] = _FIELDS) -> dict:
     values, attributes = held
     data = {"text": unparse(policy), "fitness": [float(v) for v in values]}
-    for name in _FIELDS:
+    for name in fields:
         if name in attributes:
             data[name] = _plain(attributes[name])
     return data
@@ -377,7 +383,7 @@ def decode(text: str) -> dict:
 def restore(state: dict, toolbox) -> tuple[list[Policy], MapElites, tools.Logbook]:
     """The population, archive and logbook of ``state``; sets the toolbox's RNG state."""
     try:
-        population = [policy_from_data(p) for p in state["population"]]
+        population = [policy_from_data(p, _IN_POPULATION) for p in state["population"]]
         archive = archive_from_data(state["archive"], toolbox.archive())
         logbook = logbook_from_data(state["logbook"])
         toolbox.rng.setstate(rng_from_data(state.get("rng")))
