@@ -556,14 +556,11 @@ def _branch_values(
                         continue
                     b[:] = s
                     bobs[:] = obs
-                    a, n, bterm = actions[j], steps, False
-                    while n < max_steps and not bterm:
-                        if n > steps:
-                            br = _decide(0, bobs, dims, greater, thresholds, n_preds, n_rules)
-                            a = values[0, br]
+                    a, n = actions[j], steps  # action j, then the policy's
+                    while True:
                         # _step's dispatch, written out, as in _rollout: calling _step
                         # made branching one Acrobot policy on 100 episodes about 10 %
-                        # slower (a median 255 ms against 228, AMD EPYC)
+                        # slower (a median 255 ms against 220, AMD EPYC)
                         if task == 0:
                             bterm = _cartpole_step(b, a, bobs)
                         elif task == 1:
@@ -571,6 +568,10 @@ def _branch_values(
                         else:
                             bterm = _acrobot_step(b, a, bobs, work, two)
                         n += 1
+                        if bterm or n >= max_steps:
+                            break
+                        br = _decide(0, bobs, dims, greater, thresholds, n_preds, n_rules)
+                        a = values[0, br]
                     branch_len[row, j], branch_term[row, j] = n, bterm
                 row += 1
             term = _step(task, s, values[0, r], obs, work, two)
