@@ -355,8 +355,9 @@ def _settings_line(config) -> str:
     where = "on its native kernel" if native else "on Gymnasium's envs (derived defaults)"
     workers = plural(config.workers, "worker")
     budget = f" or {config.step_budget:,} steps" if config.step_budget else ""
+    stall = f" ({config.patience} without progress)" if config.patience else ""
     return (f"basil evolve: {spec.id} {where}: population {config.population}, up to "
-            f"{config.generations} generations{budget}, {workers}; {shown}")
+            f"{config.generations} generations{stall}{budget}, {workers}; {shown}")
 
 
 def _setting_text(key: str, value, spec, derived: bool, default_lam: bool) -> str:

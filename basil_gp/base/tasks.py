@@ -483,6 +483,14 @@ GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     # the braking rule that lands half the episodes, +99.9, is the surrogate's 7th of
     # 40 with them, its 10th with values counted 60 steps after)
     branch_horizon=0,
+    # patience: the step budget alone ran every run to its end, long after its last gain
+    # (UnseenCartPole-v1 validated its final score at generation 10 of 64). With 25 the
+    # tasks never seen of bench/unseen_envs.py, seeds 0-2, end on the policies the budget
+    # alone gives them, UnseenCartPole-v1 in 35 and 40 generations rather than 64 and 63,
+    # UnseenMountainCar-v0's seed 0 in 37 rather than 47; with 20 its seed 2 ended 0.94
+    # lower. Within its 25 million steps LunarLander-v3 went at most 17 generations
+    # without a gain (seeds 0-3 and 7; bench/results/NOTES.md)
+    patience=25,
 )
 # A branched action is held this long (simulated seconds) before the policy takes over:
 # at 50 steps a second, one step's advantage is too small to learn from.
