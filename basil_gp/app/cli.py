@@ -341,6 +341,10 @@ def _settings_line(config) -> str:
         ... # doctest: +NORMALIZE_WHITESPACE
         basil evolve: CartPole-v1 on its native kernel: population 200, up to 500
         generations, 1 worker; max_rules 2, lam 1.0, episodes 5
+        >>> print(_settings_line(RunConfig(env="MountainCar-v0").with_defaults()))
+        ... # doctest: +NORMALIZE_WHITESPACE
+        basil evolve: MountainCar-v0 on its native kernel: population 200, up to 500
+        generations (120 without progress), 1 worker; max_rules 3, lam 0.5, episodes 10
     """
     from ..engine.rollouts import task_kernel
     from ..search.toolbox import derived_defaults, resolved_settings
