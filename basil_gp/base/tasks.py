@@ -489,7 +489,7 @@ GYMNASIUM_DEFAULTS: dict[str, Any] = dict(
     # alone gives them, UnseenCartPole-v1 in 35 and 40 generations rather than 64 and 63,
     # UnseenMountainCar-v0's seed 0 in 37 rather than 47; with 20 its seed 2 ended 0.94
     # lower. Within its 25 million steps LunarLander-v3 went at most 17 generations
-    # without a gain (seeds 0-3 and 7; bench/results/NOTES.md)
+    # without a gain (seeds 0-3 and 7), and seed 4 ends as before (bench/results/NOTES.md)
     patience=25,
 )
 # A branched action is held this long (simulated seconds) before the policy takes over:
