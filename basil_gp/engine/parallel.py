@@ -97,14 +97,17 @@ class ProcessPoolMap:
         try:
             return list(executor.map(func, iterable))
         except BrokenProcessPool as exc:
-            self._discard()
+            # wait for the pool's manager thread, which is ending the pool: one left
+            # running when the interpreter exits races concurrent.futures' exit hook,
+            # which then prints a traceback (a write to a pipe the thread just closed)
+            self._discard(wait=True)
             raise WorkerError(
                 f"a worker process of the pool of {self.workers} died before it finished its "
                 f"chunk (it was killed, ran out of memory or crashed: {exc}); this "
                 f"generation's results are lost and {RESUME_HINT}"
             ) from exc
         except (KeyboardInterrupt, SystemExit):  # stop the workers rather than wait
-            self._discard()
+            self._discard(wait=False)
             raise
 
     def close(self) -> None:
@@ -139,9 +142,9 @@ class ProcessPoolMap:
             )
         return self._executor
 
-    def _discard(self) -> None:
+    def _discard(self, *, wait: bool) -> None:
         if self._executor is not None:
-            self._executor.shutdown(wait=False, cancel_futures=True)
+            self._executor.shutdown(wait=wait, cancel_futures=True)
             self._executor = None
 
 
