@@ -232,8 +232,7 @@ class DaskMap:
         except (OSError, TimeoutError) as exc:
             raise self._lost(exc) from None
         try:
-            self._wait(futures)
-            return self.client.gather(futures)
+            return self._results(futures)
         except KilledWorker as exc:
             self.client.cancel(futures)
             raise WorkerError(
@@ -248,13 +247,21 @@ class DaskMap:
             self._cancel(futures)
             raise
 
-    def _wait(self, futures: list) -> None:
-        """Wait for ``futures``; :class:`WorkerError` after ``timeout`` s with no worker."""
+    def _results(self, futures: list) -> list:
+        """The results of ``futures`` in order; :class:`WorkerError` after ``timeout`` s
+        with no worker.
+
+        Each result is fetched with a bounded wait, never by an unbounded
+        ``client.gather``: a worker that leaves after its task has finished takes the
+        result with it, and the scheduler then queues the task again, for a worker that
+        may never come.
+        """
+        results = []
         alone_since = None
         for future in futures:
             while True:
                 try:
-                    future.result(timeout=min(1.0, self.timeout))
+                    results.append(future.result(timeout=min(1.0, self.timeout)))
                     break
                 except TimeoutError:
                     pass
@@ -267,6 +274,7 @@ class DaskMap:
                 alone_since = alone_since or now
                 if now - alone_since >= self.timeout:
                     raise self._no_worker()
+        return results
 
     def _no_worker(self) -> WorkerError:
         return WorkerError(
