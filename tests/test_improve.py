@@ -108,6 +108,24 @@ def test_predicted_gain_is_the_sum_of_advantages(task):
     assert all(tb.space.admits(p.policy) for p in best)
 
 
+@pytest.mark.parametrize("kept", [(1, 3), (0, 2)])
+def test_per_episode_sums_are_each_episodes_own_and_zero_without_rows(kept):
+    """A proposal's per-episode totals: each episode's rows summed, an episode whose
+    states are all left out (first, between or last) at 0."""
+    tb = make_toolbox("Acrobot-v1", seed=0)
+    policy = parse(POLICIES["Acrobot-v1"])
+    data = branch_values(policy, "Acrobot-v1", range(4))
+    scorer = _Scorer(policy, data, tb.space, 0.25, z=0.0)
+    rows = np.isin(data.episode, kept)
+    values = np.random.default_rng(0).standard_normal((3, rows.sum())).astype(np.float32)
+    sums = scorer._episode_sums(rows, values)
+    episode = data.episode[rows]
+    expected = [[row[episode == e].sum(dtype=np.float64) for e in range(4)] for row in values]
+    assert sums.shape == (3, 4)
+    np.testing.assert_allclose(sums, expected, rtol=1e-12, atol=0)
+    assert not sums[:, [e for e in range(4) if e not in kept]].any()
+
+
 def test_proposals_keep_an_exact_rule_count():
     tb = make_toolbox("Acrobot-v1", seed=0, n_rules=3)
     policy = parse(POLICIES["Acrobot-v1"])

@@ -278,11 +278,13 @@ class _Scorer:
     def _episode_sums(self, rows: np.ndarray, values: np.ndarray) -> np.ndarray:
         """``[T, E]``: each row of ``values`` (``[T, N_rows]``) summed per episode (the
         states are recorded episode after episode, so each episode is one run)."""
-        episode = self.episode[rows]
-        edges = np.searchsorted(episode, np.arange(self.n_episodes + 1))
-        running = np.zeros((len(values), len(episode) + 1))
-        np.cumsum(values, axis=1, out=running[:, 1:])
-        return running[:, edges[1:]] - running[:, edges[:-1]]
+        edges = np.searchsorted(self.episode[rows], np.arange(self.n_episodes + 1))
+        starts = edges[:-1]
+        ran = edges[1:] > starts  # an episode none of whose states are in rows sums to 0
+        sums = np.zeros((len(values), self.n_episodes))
+        if ran.any():
+            sums[:, ran] = np.add.reduceat(values, starts[ran], axis=1, dtype=np.float64)
+        return sums
 
     def _proposal(self, rules, gain: float, added_predicates: int, move: str) -> Proposal:
         policy = Policy(rules, self.policy.fallback)
