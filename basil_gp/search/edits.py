@@ -37,6 +37,7 @@ import numpy as np
 
 from ..engine import BranchValues, branch_values
 from ..language.policy import Policy, Predicate, Rule
+from .blas import one_blas_thread
 from .evaluator import improve_seeds
 from .operators import SearchSpace
 
@@ -61,6 +62,7 @@ class Proposal:
     move: str
 
 
+@one_blas_thread
 def propose(
     policy: Policy,
     data: BranchValues,

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..engine import BranchValues
 from ..language.policy import OPS, Policy, Predicate, Rule
+from .blas import one_blas_thread
 from .edits import _fires, _holds
 
 
@@ -185,6 +186,7 @@ def surrogate_search(
     return [p for _, p in best[:k]]
 
 
+@one_blas_thread
 def insertions(
     policy: Policy,
     surrogate: Surrogate,
