@@ -1,5 +1,5 @@
 """The search's matrix products on one BLAS thread, so that a seed gives the same bits
-on any machine.
+whatever the machine's core count.
 
 A BLAS library splits a large product over its threads, one per core by default, and
 how it splits it changes the rounding: on two cores a surrogate's ``(m * v) @ m.T``
