@@ -284,8 +284,7 @@ class _Scorer:
         starts = edges[:-1]
         ran = edges[1:] > starts  # an episode none of whose states are in rows sums to 0
         sums = np.zeros((len(values), self.n_episodes))
-        if ran.any():
-            sums[:, ran] = np.add.reduceat(values, starts[ran], axis=1, dtype=np.float64)
+        sums[:, ran] = np.add.reduceat(values, starts[ran], axis=1, dtype=np.float64)
         return sums
 
     def _proposal(self, rules, gain: float, added_predicates: int, move: str) -> Proposal:
