@@ -6,10 +6,11 @@ by validation of the four fittest elites) and runs ``--rounds`` rounds from it, 
 episodes of the generations after the run's last (``bg.surrogate.iterate``, as the
 toolbox calls it). Each line: the round's generation; whether it accepted a policy, and
 then that policy's validation mean, beside the start's; the finalists its race ended
-with, each with its paired gain in fitness over the start ± its standard error and the
-episodes it ran; and the steps the round took. A round whose finalists all lose tells of
-proposals that do not gain; one whose finalists are ahead but unconfirmed after 1,500
-episodes, of gains below what the race can tell.
+with, each with its paired gain in fitness over the start ± its standard error, the
+episodes it ran and where it came from (the surrogate's genetic search, the one-rule
+insertions or, on a full rule list, the edits); and the steps the round took. A round
+whose finalists all lose tells of proposals that do not gain; one whose finalists are
+ahead but unconfirmed after 1,500 episodes, of gains below what the race can tell.
 
     python bench/stalled_rounds.py runs/seed2 --rounds 3
 """
@@ -25,11 +26,11 @@ sys.path.insert(0, str(HERE))
 
 import machine  # noqa: E402
 
+import basil_gp as bg  # noqa: E402
 import basil_gp.search.edits as edits  # noqa: E402
 from basil_gp.app.run_dir import load_run, restore_checkpoint  # noqa: E402
 from basil_gp.engine.parallel import CHUNKS_PER_WORKER, ProcessPoolMap, chunk_size_for  # noqa: E402
-from basil_gp.search import algorithms  # noqa: E402
-from basil_gp.search.surrogate import iterate  # noqa: E402
+from basil_gp.search import algorithms, surrogate  # noqa: E402
 from basil_gp.search.toolbox import ITERATE_KEY, make_toolbox  # noqa: E402
 
 
@@ -44,22 +45,34 @@ def main() -> None:
         sys.exit(f"{args.run} has no checkpoint yet")
     spec = stored.task()
     config = stored.with_defaults(spec)
-    races: list[tuple] = []
-    race = edits._race
+    races: list[list] = []  # per round, its finalists as the race left them
+    finalists: list[tuple] = []
+    source: dict[str, str] = {}  # a proposal's text: where it came from
+    race, paired_gain = edits._race, edits._paired_gain
 
     def recorded_race(pool, seeds, toolbox, significance, **kwargs):
-        pick, bound, returns = race(pool, seeds, toolbox, significance, **kwargs)
+        picked = race(pool, seeds, toolbox, significance, **kwargs)
         races.append(list(finalists))
-        return pick, bound, returns
+        return picked
 
-    def paired(pool, returns, lam):  # the finalists as the race leaves them
+    def paired(pool, returns, lam):  # its last call in a race sees the finalists
         mean, se = paired_gain(pool, returns, lam)
-        finalists[:] = [(float(m), float(s), returns.shape[1]) for m, s in zip(mean, se)]
+        finalists[:] = [(float(m), float(e), returns.shape[1], source.get(bg.unparse(p), "?"))
+                        for m, e, p in zip(mean, se, pool[1:])]
         return mean, se
 
-    finalists: list[tuple] = []
-    paired_gain = edits._paired_gain
+    def sourced(fn, name: str, policy_of=lambda found: found):
+        def wrapper(*a, **k):
+            found = fn(*a, **k)
+            for item in found:
+                source.setdefault(bg.unparse(policy_of(item)), name)
+            return found
+        return wrapper
+
     edits._race, edits._paired_gain = recorded_race, paired
+    surrogate.surrogate_search = sourced(surrogate.surrogate_search, "searched")
+    surrogate.insertions = sourced(surrogate.insertions, "inserted")
+    edits.propose = sourced(edits.propose, "edited", lambda e: e.policy)
     print(f"command: {machine.command()}")
     print(f"machine: {machine.describe()}")
     with ProcessPoolMap(args.workers) as pool:
@@ -74,16 +87,19 @@ def main() -> None:
         validation = float(toolbox.validate([start])[0])
         print(f"{spec.id} seed {config.seed}, after generation {last}: the start validates "
               f"at {validation:.2f} ({len(start)} rules, {start.complexity} predicates)\n")
-        print("| generation | accepted (its validation) | finalists: paired gain ± se (episodes) "
+        print("| generation | accepted (its validation) | finalists: paired gain ± se (episodes, "
+              "source) "
               "| steps |")
         print("|---|---|---|---|")
         for gen in range(last + 1, last + 1 + args.rounds):
             taken = toolbox.steps_taken()
-            better, record = iterate(start, toolbox, key=ITERATE_KEY + gen)
+            source.clear()
+            better, record = surrogate.iterate(start, toolbox, key=ITERATE_KEY + gen)
             steps = toolbox.steps_taken() - taken
             accepted = (f"{float(toolbox.validate([better])[0]):.2f}" if record["accepted"]
                         else "no")
-            ends = "; ".join(f"{m:+.2f} ± {s:.2f} ({e})" for m, s, e in (races or [[]])[-1])
+            ends = "; ".join(f"{m:+.2f} ± {e:.2f} ({n}, {where})"
+                             for m, e, n, where in (races or [[]])[-1])
             print(f"| {gen} | {accepted} | {ends or '–'} | {steps / 1e6:.2f} M |", flush=True)
 
 
