@@ -45,15 +45,9 @@ def main() -> None:
         sys.exit(f"{args.run} has no checkpoint yet")
     spec = stored.task()
     config = stored.with_defaults(spec)
-    races: list[list] = []  # per round, its finalists as the race left them
-    finalists: list[tuple] = []
+    finalists: list[tuple] = []  # the round's, as its race left them (none: no race)
     source: dict[str, str] = {}  # a proposal's text: where it came from
-    race, paired_gain = edits._race, edits._paired_gain
-
-    def recorded_race(pool, seeds, toolbox, significance, **kwargs):
-        picked = race(pool, seeds, toolbox, significance, **kwargs)
-        races.append(list(finalists))
-        return picked
+    paired_gain = edits._paired_gain
 
     def paired(pool, returns, lam):  # its last call in a race sees the finalists
         mean, se = paired_gain(pool, returns, lam)
@@ -69,7 +63,7 @@ def main() -> None:
             return found
         return wrapper
 
-    edits._race, edits._paired_gain = recorded_race, paired
+    edits._paired_gain = paired
     surrogate.surrogate_search = sourced(surrogate.surrogate_search, "searched")
     surrogate.insertions = sourced(surrogate.insertions, "inserted")
     edits.propose = sourced(edits.propose, "edited", lambda e: e.policy)
@@ -87,19 +81,19 @@ def main() -> None:
         validation = float(toolbox.validate([start])[0])
         print(f"{spec.id} seed {config.seed}, after generation {last}: the start validates "
               f"at {validation:.2f} ({len(start)} rules, {start.complexity} predicates)\n")
-        print("| generation | accepted (its validation) | finalists: paired gain ± se (episodes, "
-              "source) "
-              "| steps |")
+        print("| generation | accepted (its validation) "
+              "| finalists: paired gain ± se (episodes, source) | steps |")
         print("|---|---|---|---|")
         for gen in range(last + 1, last + 1 + args.rounds):
             taken = toolbox.steps_taken()
             source.clear()
+            finalists.clear()
             better, record = surrogate.iterate(start, toolbox, key=ITERATE_KEY + gen)
             steps = toolbox.steps_taken() - taken
             accepted = (f"{float(toolbox.validate([better])[0]):.2f}" if record["accepted"]
                         else "no")
             ends = "; ".join(f"{m:+.2f} ± {e:.2f} ({n}, {where})"
-                             for m, e, n, where in (races or [[]])[-1])
+                             for m, e, n, where in finalists)
             print(f"| {gen} | {accepted} | {ends or '–'} | {steps / 1e6:.2f} M |", flush=True)
 
 
