@@ -2,12 +2,13 @@
 
 Not a test. For each task, the fittest quarter of a set of policies (the first
 generation of ``make_toolbox(TASK, seed=0).population(n=30)``, or with ``--archive`` the
-fittest elites of a run's ``archive.json``) runs on the same search episodes; printed per
-task: the return scale (:func:`basil_gp.base.tasks.return_scale`), the median standard
-deviation of a policy's return an episode, the median standard deviation of the paired
-difference of two policies' returns an episode (what decides a ranking on common
-episodes), and the search episodes a rule "the paired standard error within SHARE of the
-return scale" would give, within 5 to 40.
+fittest elites of a run's ``archive.json``) runs on the same episodes (reset seeds
+1,000 + i). Printed per task: the return scale
+(:func:`basil_gp.base.tasks.return_scale`), the median standard deviation of a policy's
+return an episode, the median standard deviation of the paired difference of two
+policies' returns an episode (what decides a ranking on common episodes), and the search
+episodes a rule "the paired standard error within SHARE of the return scale" would give,
+within 5 to 40.
 
     python bench/return_noise.py                  # the tasks never seen and LunarLander-v3
     python bench/return_noise.py --tasks LunarLander-v3 --archive runs/seed0/archive.json

@@ -7,8 +7,8 @@ episodes of the generations after the run's last (``bg.surrogate.iterate``, as t
 toolbox calls it). Each line: the round's generation; whether it accepted a policy, and
 then that policy's validation mean, beside the start's; the finalists its race ended
 with, each with its paired gain in fitness over the start ± its standard error, the
-episodes it ran and where it came from (the surrogate's genetic search, the one-rule
-insertions or, on a full rule list, the edits); and the steps the round took. A round
+episodes it ran and the first source that made it (the surrogate's genetic search, the
+one-rule insertions or, on a full rule list, the edits); and the steps the round took. A round
 whose finalists all lose tells of proposals that do not gain; one whose finalists are
 ahead but unconfirmed after 1,500 episodes, of gains below what the race can tell.
 

@@ -1,11 +1,12 @@
 """Where a run's environment steps go, phase by phase.
 
-Not a test. Runs ``basil_gp.app.run.evolve`` on a task with its defaults (one worker,
-10 test episodes) for a few generations, with the toolbox's phases wrapped to count the
+Not a test. Runs ``basil_gp.app.run.evolve`` on a task with its defaults (in one
+process, 10 test episodes) for a few generations, with the toolbox's phases wrapped to count the
 steps taken in Gymnasium's envs and the wall time of each: the generations' evaluations
 (``evaluate_population``), the validations (``validate``, the final choice's included)
 and the rounds of policy iteration (``iterate``), split into their branch values
-(``branch_values``) and their races (``_race``).
+(``branch_values``) and their races (``_race``; on a task whose final choice makes
+advantage-guided edits, as the native tasks' does, their races are counted there too).
 
     python bench/step_shares.py                   # LunarLander-v3, seed 0, 16 generations
     python bench/step_shares.py --seed 3 --generations 8
