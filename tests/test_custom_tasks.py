@@ -249,8 +249,10 @@ BAD = [
 
 
 @pytest.mark.parametrize("args, message", BAD, ids=[" ".join(a[2:]) for a, _ in BAD])
-def test_bad_task_flags_are_one_message_and_status_2(in_user_dir, capsys, args, message):
+def test_bad_task_flags_are_one_message_and_status_2(in_user_dir, capsys, recwarn, args,
+                                                     message):
     assert main(args) == 2
+    assert not recwarn.list, [str(w.message) for w in recwarn]  # no warning beside it
     captured = capsys.readouterr()
     lines = captured.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"basil {args[0]}: error: "), captured.err

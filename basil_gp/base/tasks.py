@@ -18,6 +18,7 @@ import keyword
 import math
 import os
 import re
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from decimal import ROUND_HALF_EVEN, Decimal
@@ -340,16 +341,23 @@ class TaskSpec:
             kwargs = self.make_kwargs(max_episode_steps)
             if render_mode is None:
                 return gym.make(self.id, **kwargs)
-            try:
-                return gym.make(self.id, render_mode=render_mode, **kwargs)
-            except TypeError as exc:
-                if "render_mode" not in str(exc):
-                    raise
-                raise TaskError(
-                    f"{self.id} cannot be drawn: its env takes no render_mode argument; "
-                    f"give its __init__ a render_mode and return {render_mode} frames "
-                    "from render()"
-                ) from None
+            # Gymnasium warns of a render mode its env does not list before it makes the
+            # env: where the env then refuses the argument, the error below says it all
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                try:
+                    env = gym.make(self.id, render_mode=render_mode, **kwargs)
+                except TypeError as exc:
+                    if "render_mode" not in str(exc):
+                        raise
+                    raise TaskError(
+                        f"{self.id} cannot be drawn: its env takes no render_mode argument; "
+                        f"give its __init__ a render_mode and return {render_mode} frames "
+                        "from render()"
+                    ) from None
+            for w in caught:  # the env was made: its warnings stand
+                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            return env
         env = _call_factory(self.factory, self.id)
         if render_mode is not None and getattr(env, "render_mode", None) != render_mode:
             env.close()
