@@ -28,10 +28,11 @@ import machine  # noqa: E402
 
 import basil_gp as bg  # noqa: E402
 import basil_gp.search.edits as edits  # noqa: E402
+from basil_gp.app.run import run_toolbox  # noqa: E402
 from basil_gp.app.run_dir import load_run, restore_checkpoint  # noqa: E402
-from basil_gp.engine.parallel import CHUNKS_PER_WORKER, ProcessPoolMap, chunk_size_for  # noqa: E402
+from basil_gp.engine.parallel import ProcessPoolMap  # noqa: E402
 from basil_gp.search import algorithms, surrogate  # noqa: E402
-from basil_gp.search.toolbox import ITERATE_KEY, make_toolbox  # noqa: E402
+from basil_gp.search.toolbox import ITERATE_KEY  # noqa: E402
 
 
 def main() -> None:
@@ -70,10 +71,7 @@ def main() -> None:
     print(f"command: {machine.command()}")
     print(f"machine: {machine.describe()}")
     with ProcessPoolMap(args.workers) as pool:
-        toolbox = make_toolbox(
-            spec, seed=config.seed, map=pool, jobs=args.workers * CHUNKS_PER_WORKER,
-            chunk_size=chunk_size_for(config.population, args.workers),
-            **config.toolbox_settings())
+        toolbox = run_toolbox(config, spec, pool)
         _, archive, logbook = restore_checkpoint(state, toolbox, Path(args.run))
         lam = toolbox.evaluator.lam
         start = algorithms._best_validated(toolbox, archive.top(algorithms.ITERATE_FROM), lam)

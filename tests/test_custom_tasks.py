@@ -9,6 +9,7 @@ import os
 import re
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import gymnasium as gym
@@ -258,6 +259,16 @@ def test_bad_task_flags_are_one_message_and_status_2(in_user_dir, capsys, recwar
     assert len(lines) == 1 and lines[0].startswith(f"basil {args[0]}: error: "), captured.err
     assert message in lines[0]
     assert captured.out == ""
+
+
+def test_an_env_made_with_an_unlisted_render_mode_keeps_its_warning():
+    spec = bg.get_task("CartPole-v1")  # its env takes any render_mode, listed or not
+    with pytest.warns(UserWarning, match="render_mode"):
+        spec.make_env(render_mode="unlisted").close()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(UserWarning, match="render_mode"):
+            spec.make_env(render_mode="unlisted")
 
 
 def test_names_without_the_flags_say_how_to_give_them(in_user_dir, capsys):

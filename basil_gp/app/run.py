@@ -144,12 +144,7 @@ def evolve(
     config.check()
     assert config.population is not None and config.generations is not None  # defaults set
     assert config.test_elites is not None
-    chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
-    jobs = n_workers(map) * CHUNKS_PER_WORKER if map is not None else 1
-    toolbox = make_toolbox(
-        spec, seed=config.seed, map=map, chunk_size=chunk_size, jobs=jobs,
-        **config.toolbox_settings()
-    )
+    toolbox = run_toolbox(config, spec, map)
     patience = config.patience  # the task's, set by with_defaults (None: none)
     finished = False
     if state is None:
@@ -250,6 +245,23 @@ def evolve(
     )
     write_artefacts(result)
     return result
+
+
+def run_toolbox(config: RunConfig, spec, map: Callable | None = None):
+    """The toolbox :func:`evolve` searches with: ``config``'s settings (with its task's
+    defaults already set) on ``spec``, its evaluations chunked for ``map``'s workers.
+
+    Example:
+        >>> config = RunConfig(env="CartPole-v1")
+        >>> spec = config.task()
+        >>> run_toolbox(config.with_defaults(spec), spec).config["lam"]
+        1.0
+    """
+    assert config.population is not None  # with_defaults set it
+    chunk_size = chunk_size_for(config.population, n_workers(map)) if map is not None else 0
+    jobs = n_workers(map) * CHUNKS_PER_WORKER if map is not None else 1
+    return make_toolbox(spec, seed=config.seed, map=map, chunk_size=chunk_size, jobs=jobs,
+                        **config.toolbox_settings())
 
 
 def _stopped(logbook, toolbox, config: RunConfig, patience: int | None) -> bool:

@@ -355,8 +355,12 @@ class TaskSpec:
                         f"give its __init__ a render_mode and return {render_mode} frames "
                         "from render()"
                     ) from None
-            for w in caught:  # the env was made: its warnings stand
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            try:
+                for w in caught:  # the env was made: its warnings stand
+                    warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+            except Warning:  # a filter turned one into an error: the env goes with it
+                env.close()
+                raise
             return env
         env = _call_factory(self.factory, self.id)
         if render_mode is not None and getattr(env, "render_mode", None) != render_mode:
